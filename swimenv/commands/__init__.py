@@ -1,0 +1,1 @@
+"""Subcommands of the ``swimenv`` CLI (see :mod:`swimenv.cli`)."""
