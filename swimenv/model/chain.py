@@ -193,6 +193,30 @@ class Chain:
         dv = -f.on_v / self.mass
         return ddtheta, dv
 
+    def inverse_dynamics(self, theta, dtheta, ddtheta, v) -> tuple[np.ndarray, np.ndarray]:
+        """Torques that realise a prescribed motion: the left side of eq. (1), first row.
+
+        Returns ``(tau, u)``: the link torques tau = J_theta theta_ddot + G theta_dot^2 + d + k +
+        R^T Gamma (R theta_dot + N v), shape (N, n), and the actuated joint torques u (N, l) that
+        best produce them, u = pinv(B_a) tau (exact when tau lies in the range of B_a, e.g. for a
+        mirror-symmetric gait with all joints actuated).
+        """
+        f = self.fluid(theta, dtheta, v)
+        tau = np.einsum("bij,bj->bi", self.mass_matrix(theta), ddtheta) + self.coriolis(theta, dtheta) + f.on_theta
+        if self.body.joint_stiffness.any():
+            tau = tau + self.spring_torque(theta)
+        if self.body.joint_damping.any():
+            tau = tau + self.damping_torque(dtheta)
+        u = tau @ self.B_act_pinv.T
+        return tau, u
+
+    @property
+    def B_act_pinv(self) -> np.ndarray:
+        """Moore-Penrose pseudo-inverse of B_a, shape (l, n)."""
+        if not hasattr(self, "_B_act_pinv"):
+            self._B_act_pinv = np.linalg.pinv(self.B_act)
+        return self._B_act_pinv
+
     def energy(self, theta, dtheta, v) -> np.ndarray:
         """Mechanical energy: kinetic (links + centre of mass) plus spring potential, (N,)."""
         Jt = self.mass_matrix(theta)
