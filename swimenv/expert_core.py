@@ -1,0 +1,112 @@
+"""The optimal gait as a reference trajectory, its inverse-dynamics feedforward, and the
+speed-matched amplitude. Pure numpy (no gymnasium, no torch); :mod:`swimenv.expert` wraps this
+into a policy that acts through an environment's action interface.
+
+The reference is theta*(t) = eta + s(t) Re[a theta_hat e^{j w t}] with the amplitude scale a
+(1 for the paper's gait, the speed-matched value otherwise) and a smooth start-up ramp s(t)
+(C^2 "smootherstep" from 0 to 1 over ``ramp_periods`` periods) so that tracking starts from the
+nominal posture without a jump. The feedforward torque is the exact inverse dynamics of the
+model along theta*(t) (eq. 1 for the nonlinear body, eq. 3 for the bilinear one), projected on
+the actuated joints with pinv(B_a) (exact for a gait the actuated joints can produce, e.g. the
+mirror-symmetric ones with all joints actuated, DESIGN.md section 7).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from swimenv.model.bilinear import BilinearModel
+from swimenv.model.chain import Chain
+from swimenv.model.integrate import enforced_gait
+
+__all__ = ["GaitReference", "feedforward_torque", "speed_matched_scale"]
+
+
+def _smootherstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """s, ds/dx, d2s/dx2 of 6x^5 - 15x^4 + 10x^3 on [0, 1] (0 before, 1 after)."""
+    x = np.clip(x, 0.0, 1.0)
+    s = x**3 * (10 - 15 * x + 6 * x * x)
+    ds = 30 * x * x * (1 - x) ** 2
+    dds = 60 * x * (1 - x) * (1 - 2 * x)
+    return s, ds, dds
+
+
+@dataclass(frozen=True)
+class GaitReference:
+    """theta*(t) = eta + s(t) Re[scale * theta_hat e^{j omega t}] (see the module docstring).
+
+    :param eta: nominal link angles (n,).
+    :param theta_hat: link-angle phasor (n,).
+    :param omega: gait frequency (rad/s).
+    :param scale: amplitude scale (1 = the solver's gait).
+    :param ramp_periods: length of the start-up ramp in periods (0 = no ramp).
+    """
+
+    eta: np.ndarray
+    theta_hat: np.ndarray
+    omega: float
+    scale: float = 1.0
+    ramp_periods: float = 1.0
+
+    @property
+    def period(self) -> float:
+        return 2 * np.pi / self.omega
+
+    def at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(theta*, theta*_dot, theta*_ddot) at times t (shape (N,)), each (N, n)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        w = self.omega
+        e = np.exp(1j * w * t)[:, None] * (self.scale * self.theta_hat)[None, :]
+        g, dg, ddg = np.real(e), np.real(1j * w * e), np.real(-w * w * e)
+        if self.ramp_periods > 0:
+            tr = self.ramp_periods * self.period
+            s, ds, dds = _smootherstep(t / tr)
+            s, ds, dds = s[:, None], ds[:, None] / tr, dds[:, None] / tr**2
+            return self.eta + s * g, ds * g + s * dg, dds * g + 2 * ds * dg + s * ddg
+        return self.eta + g, dg, ddg
+
+
+def feedforward_torque(model: Chain | BilinearModel, ref: GaitReference, t, v) -> np.ndarray:
+    """Actuated joint torques (N, l) that realise the reference at times t (N,) with velocity v (N, 2).
+
+    For a :class:`Chain`: the inverse dynamics of eq. (1); for a :class:`BilinearModel`: of
+    eq. (3), u = pinv(B_a) (J vartheta_ddot + D vartheta_dot + K vartheta + L_vartheta v).
+    """
+    th, dth, ddth = ref.at(t)
+    v = np.atleast_2d(v)
+    if isinstance(model, BilinearModel):
+        vt = th - model.eta
+        tau = ddth @ model.J.T + dth @ model.D.T + vt @ model.K.T + np.einsum("inm,bm,bi->bn", model.Lam, vt, v)
+        return tau @ model.chain.B_act_pinv.T
+    _, u = model.inverse_dynamics(th, dth, ddth, v)
+    return u
+
+
+def speed_matched_scale(chain: Chain, eta, theta_hat, omega: float, target_speed: float, *,
+                        bracket: tuple[float, float] = (0.05, 4.0), xtol: float = 1e-6) -> float:
+    """Amplitude scale a such that the enforced gait a * theta_hat swims at ``target_speed`` (eq. 1).
+
+    The mean velocity of the enforced gait on the nonlinear body is found by
+    :func:`~swimenv.model.integrate.enforced_gait` (periodic steady state); the scale is
+    root-found with Brent's method inside ``bracket``.
+
+    :raises ValueError: when no scale in the bracket reaches the target speed.
+    """
+    eta = np.asarray(eta, dtype=float)
+    theta_hat = np.asarray(theta_hat, dtype=complex)
+
+    def speed_error(a: float) -> float:
+        res = enforced_gait(chain, eta, a * theta_hat, omega, periods=1, steps_per_period=600)
+        return float(res.periodic_mean_velocity[0] - target_speed)
+
+    lo, hi = bracket
+    f_lo, f_hi = speed_error(lo), speed_error(hi)
+    if np.sign(f_lo) == np.sign(f_hi):
+        raise ValueError(
+            f"no amplitude scale in [{lo}, {hi}] reaches target_speed = {target_speed} m/s "
+            f"(enforced-gait speeds {f_lo + target_speed:.4g} .. {f_hi + target_speed:.4g} m/s)"
+        )
+    return float(brentq(speed_error, lo, hi, xtol=xtol))
