@@ -392,3 +392,22 @@ def test_check_state_validates(bodies):
             chain.check_state(**args)
     with pytest.raises(TypeError):
         Chain("not a body")
+
+
+# ---------------------------------------------------------------------- O(n) solver (swimenv.model.fast)
+@pytest.mark.parametrize("name", BODY_NAMES + ["long"])
+def test_fast_accelerations_match_dense(bodies, name):
+    """Woodbury + banded Cholesky against the dense solve; both are backward stable on a matrix of
+    condition ~250 (n = 18) to ~1e4 (n = 100), so 1e-10 relative is rounding with a wide margin."""
+    from swimenv.model.fast import accelerations_fast
+
+    body = BodyParams(n_links=100) if name == "long" else bodies[name]
+    chain = Chain(body)
+    theta, dtheta, v, u = random_state(chain, np.random.default_rng(14), N=5)
+    theta = theta + np.random.default_rng(15).uniform(-np.pi, np.pi, (5, 1))  # any heading
+    ddth, dv = chain.accelerations(theta, dtheta, v, u)
+    ddf, dvf = accelerations_fast(chain, theta, dtheta, v, u)
+    assert_rel(ddf, ddth, 1e-10)
+    np.testing.assert_array_equal(dvf, dv)
+    d0, _ = accelerations_fast(chain, theta[:1], dtheta[:1], v[:1], None)  # no torque, batch of one
+    assert_rel(d0, chain.accelerations(theta[:1], dtheta[:1], v[:1], None)[0], 1e-10)
