@@ -1,0 +1,18 @@
+"""Gymnasium environments of the swimmer (imports gymnasium and numpy, never torch).
+
+* :class:`SwimmerEnv`: one body (``gymnasium.make("swimenv/Jellyfish-v0")``).
+* :class:`SwimmerVectorEnv`: N bodies as one batched computation
+  (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``).
+* :mod:`swimenv.envs.core`: the batched core both use; :mod:`swimenv.envs.render`: drawing.
+
+Registered ids (after ``import swimenv``, or as ``"swimenv:swimenv/Jellyfish-v0"``):
+``swimenv/Jellyfish-v0`` (U posture) and ``swimenv/Leech-v0`` (straight chain).
+"""
+
+from swimenv.envs.core import SwimmerConfig, SwimmerCore, build_model
+from swimenv.envs.registration import ENV_IDS, register_envs
+from swimenv.envs.swimmer import SwimmerEnv
+from swimenv.envs.vector import SwimmerVectorEnv
+
+__all__ = ["SwimmerEnv", "SwimmerVectorEnv", "SwimmerConfig", "SwimmerCore", "build_model", "ENV_IDS",
+           "register_envs"]

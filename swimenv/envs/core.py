@@ -1,0 +1,569 @@
+"""The batched simulation core shared by :class:`~swimenv.envs.swimmer.SwimmerEnv` (N = 1) and
+:class:`~swimenv.envs.vector.SwimmerVectorEnv` (N bodies).
+
+Everything that decides a trajectory lives here, computed for all N bodies as one numpy
+computation: integration (fixed-step RK4, ``substeps`` steps per control period), the servo
+PD loop, the reward, divergence detection, observations. The Gymnasium classes only validate
+actions, hold random generators and package results, so the single env and the vector env give
+identical trajectories for the same seeds.
+
+Imports gymnasium nothing, torch nothing: only numpy and the physics.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from swimenv.costs import COST_NAMES, get_cost
+from swimenv.model.body import BodyParams, parse_actuated
+from swimenv.model.chain import Chain
+from swimenv.model.posture import make_posture
+
+__all__ = ["SwimmerConfig", "SwimmerModel", "SwimmerCore", "build_model", "DEFAULT_CONTROL_DT",
+           "DEFAULT_SUBSTEPS", "OBS_NAMES"]
+
+# Defaults per action mode, chosen from benchmarks/control_period_study.py (README, docs).
+DEFAULT_CONTROL_DT = {"torque": 1e-3, "servo": 5e-3}  # s
+DEFAULT_SUBSTEPS = {"torque": 2, "servo": 10}  # RK4 steps per control period (0.5 ms each)
+
+ACTION_MODES = ("torque", "servo")
+DYNAMICS = ("nonlinear", "bilinear")
+
+
+@dataclass(frozen=True)
+class SwimmerConfig:
+    """All keyword arguments of the swimmer envs, validated (see the env docstring for meanings)."""
+
+    posture: str = "u"
+    target_speed: float = -0.1
+    cost: str = "power"
+    dynamics: str = "nonlinear"
+    n_links: int = 18
+    actuated: Any = "all"
+    action_mode: str = "torque"
+    control_dt: float | None = None
+    substeps: int | None = None
+    episode_seconds: float = 2.0
+    torque_margin: float = 3.0
+    torque_limit: Any = None
+    w_cost: float = 1.0
+    w_speed: float = 50.0
+    reward_floor: float = 100.0
+    obs_noise: float = 0.0
+    phase_clock: Any = None
+    reset_noise: float = 0.01
+    servo_kp: float = 3e-5
+    servo_kd: float = 9e-8
+    servo_margin: float = 2.0
+    joint_limit: float = 0.9 * math.pi
+    max_rate: float = 500.0
+    max_speed: float = 1.0
+    c_ref: float | None = None
+    gait_omega: float | None = None
+
+    def __post_init__(self) -> None:
+        s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        if str(self.posture).lower() not in ("u", "straight"):
+            raise ValueError(f"posture must be 'u' or 'straight', got {self.posture!r}")
+        s("posture", str(self.posture).lower())
+        if self.cost not in COST_NAMES:
+            raise ValueError(f"cost must be one of {', '.join(COST_NAMES)}, got {self.cost!r}")
+        if self.dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics must be one of {DYNAMICS}, got {self.dynamics!r}")
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
+        ts = float(self.target_speed)
+        if not (math.isfinite(ts) and ts != 0.0):
+            raise ValueError(f"target_speed must be a finite non-zero speed in m/s, got {self.target_speed!r}")
+        s("target_speed", ts)
+        n = self.n_links
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+            raise ValueError(f"n_links must be an integer >= 2, got {n!r}")
+        s("n_links", int(n))
+        s("actuated", parse_actuated(self.actuated, self.n_links))
+        dt = DEFAULT_CONTROL_DT[self.action_mode] if self.control_dt is None else float(self.control_dt)
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"control_dt must be a finite period > 0 s, got {self.control_dt!r}")
+        s("control_dt", dt)
+        if self.substeps is None:
+            # keep the default RK4 step of 0.5 ms (the study's choice) at any control period
+            s("substeps", max(1, int(round(dt / 5e-4))))
+        sub = self.substeps
+        if isinstance(sub, bool) or not isinstance(sub, (int, np.integer)) or sub < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {sub!r}")
+        s("substeps", int(sub))
+        for name, lo in (("episode_seconds", 0.0), ("torque_margin", 0.0), ("reward_floor", 0.0),
+                         ("servo_kp", 0.0), ("servo_margin", 0.0), ("joint_limit", 0.0), ("max_rate", 0.0),
+                         ("max_speed", 0.0)):
+            val = float(getattr(self, name))
+            if not (math.isfinite(val) and val > lo):
+                raise ValueError(f"{name} must be a finite number > {lo:g}, got {getattr(self, name)!r}")
+            s(name, val)
+        for name in ("w_cost", "w_speed", "obs_noise", "reset_noise", "servo_kd"):
+            val = float(getattr(self, name))
+            if not (math.isfinite(val) and val >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {getattr(self, name)!r}")
+            s(name, val)
+        if self.episode_seconds < dt:
+            raise ValueError(f"episode_seconds ({self.episode_seconds}) must be at least one control period ({dt})")
+        if self.torque_limit is not None:
+            lim = np.asarray(self.torque_limit, dtype=float)
+            if lim.ndim == 0:
+                lim = np.full(len(self.actuated), float(lim))
+            if lim.shape != (len(self.actuated),) or not np.all(np.isfinite(lim)) or np.any(lim <= 0):
+                raise ValueError(f"torque_limit must be a positive N m value or one per actuated joint "
+                                 f"({len(self.actuated)}), got {self.torque_limit!r}")
+            s("torque_limit", tuple(float(x) for x in lim))
+        pc = self.phase_clock
+        if pc is not None and pc is not False:
+            if pc is True or (isinstance(pc, str) and pc == "gait"):
+                s("phase_clock", "gait")
+            else:
+                w = float(pc)
+                if not (math.isfinite(w) and w > 0):
+                    raise ValueError(f"phase_clock must be None, 'gait' or a frequency > 0 rad/s, got {pc!r}")
+                s("phase_clock", w)
+        else:
+            s("phase_clock", None)
+        for name in ("c_ref", "gait_omega"):
+            val = getattr(self, name)
+            if val is not None:
+                val = float(val)
+                if not (math.isfinite(val) and val > 0):
+                    raise ValueError(f"{name} must be a finite number > 0, got {getattr(self, name)!r}")
+                s(name, val)
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> SwimmerConfig:
+        names = {f.name for f in fields(cls)}
+        bad = sorted(set(kwargs) - names)
+        if bad:
+            raise TypeError(f"unknown swimmer env argument(s) {bad}; valid: {sorted(names)}")
+        return cls(**kwargs)
+
+    def model_key(self) -> tuple:
+        """The fields that determine the derived model (posture, gait, limits)."""
+        return (self.posture, self.target_speed, self.cost, self.dynamics, self.n_links, self.actuated,
+                self.torque_margin, self.torque_limit, self.servo_kp, self.servo_kd, self.servo_margin,
+                self.c_ref, self.gait_omega)
+
+    def as_kwargs(self) -> dict:
+        return asdict(self)
+
+
+# ---------------------------------------------------------------------------- derived model
+@dataclass(frozen=True, eq=False)
+class SwimmerModel:
+    """What the envs derive once per body / cost / speed (cached): the posture, the dynamics,
+    the optimal gait's reference values and the action scaling.
+
+    :ivar c_ref: optimal mean Table I cost (solver), the reward's cost scale.
+    :ivar gait_omega: optimal gait frequency (rad/s); :ivar gait_period: 2 pi / omega (s).
+    :ivar torque_limits: per actuated joint (N m): ``torque_margin`` x the peak |u| of the
+        inverse-dynamics torque along the optimal gait theta*(t) at v = v_o (and of the solver's
+        bilinear torque), floored at 5% of the largest.
+    :ivar servo_range: per actuated joint (rad): ``servo_margin`` x the peak of the set-point
+        offset the expert needs, |phi* - phi_eta + (u_ff + kd phi*_dot) / kp|.
+    """
+
+    posture: Any
+    chain: Chain
+    bilinear: Any
+    gait: Any
+    c_ref: float
+    gait_omega: float
+    gait_period: float
+    torque_limits: np.ndarray
+    servo_range: np.ndarray
+    feedforward_peak: np.ndarray
+
+
+_MODEL_CACHE: dict[tuple, SwimmerModel] = {}
+
+
+def _gait_reference(posture, chain, gait, n_samples: int = 256):
+    """theta*, theta*_dot, theta*_ddot and the inverse-dynamics torque along one period."""
+    T = gait.period
+    t = np.arange(n_samples) * (T / n_samples)
+    th, dth, ddth = gait.theta(t), gait.dtheta(t), gait.ddtheta(t)
+    v = np.broadcast_to(posture.velocity, (n_samples, 2))
+    _, u_id = chain.inverse_dynamics(th, dth, ddth, v)
+    u_bl = np.asarray(gait.u(t))
+    return th, dth, u_id, u_bl
+
+
+def build_model(cfg: SwimmerConfig) -> SwimmerModel:
+    """Derive (or fetch from the cache) the model for a config."""
+    key = cfg.model_key()
+    hit = _MODEL_CACHE.get(key)
+    if hit is not None:
+        return hit
+    body = BodyParams(n_links=cfg.n_links, actuated=cfg.actuated)
+    posture = make_posture(cfg.posture, body, cfg.target_speed)
+    chain = Chain(posture.body)
+    bilinear = None
+    if cfg.dynamics == "bilinear":
+        from swimenv.model.bilinear import bilinearize
+
+        bilinear = bilinearize(posture)
+    need_gait = cfg.c_ref is None or cfg.gait_omega is None or cfg.torque_limit is None
+    gait = None
+    l = len(cfg.actuated)
+    ff_peak = np.full(l, np.nan)
+    servo_range = np.full(l, np.nan)
+    if need_gait:
+        from swimenv.gait import solve_gait
+
+        gait = solve_gait(posture, cfg.cost, amplitude_bound=10.0)
+    c_ref = cfg.c_ref if cfg.c_ref is not None else float(gait.mean_cost)
+    if not (math.isfinite(c_ref) and c_ref > 0):
+        raise ValueError(f"the optimal mean cost c_ref must be > 0 to scale the reward, got {c_ref}")
+    omega = cfg.gait_omega if cfg.gait_omega is not None else float(gait.omega)
+    if gait is not None:
+        th, dth, u_id, u_bl = _gait_reference(posture, chain, gait)
+        ff_peak = np.maximum(np.max(np.abs(u_id), axis=0), np.max(np.abs(u_bl), axis=0))
+        B_a = chain.B_act
+        phi_eta = posture.eta @ B_a
+        off = th @ B_a - phi_eta + (u_id + cfg.servo_kd * (dth @ B_a)) / cfg.servo_kp
+        peak = np.max(np.abs(off), axis=0)
+        servo_range = cfg.servo_margin * np.maximum(peak, 0.05 * peak.max())
+    if cfg.torque_limit is not None:
+        limits = np.asarray(cfg.torque_limit, dtype=float)
+    else:
+        limits = cfg.torque_margin * np.maximum(ff_peak, 0.05 * ff_peak.max())
+    if np.any(~np.isfinite(servo_range)):
+        # no gait available (explicit c_ref / omega / limits): a set-point range of 1 rad
+        servo_range = np.ones(l)
+    for a in (limits, servo_range, ff_peak):
+        a.flags.writeable = False
+    model = SwimmerModel(posture, chain, bilinear, gait, c_ref, omega, 2 * math.pi / omega, limits,
+                         servo_range, ff_peak)
+    _MODEL_CACHE[key] = model
+    return model
+
+
+# ---------------------------------------------------------------------------- observation layout
+def obs_names(n_links: int, clock: bool) -> list[str]:
+    names = [f"dphi_{j + 1}" for j in range(n_links - 1)]
+    names += [f"dtheta_{i + 1}" for i in range(n_links)]
+    names += ["v_par", "v_lat", "vbar_par", "vbar_lat", "heading"]
+    if clock:
+        names += ["clock_sin", "clock_cos"]
+    return names
+
+
+OBS_NAMES = obs_names(18, False)
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+# ---------------------------------------------------------------------------- the batched core
+_STATE_FIELDS = ("y", "t", "steps", "com_hist", "hist_ptr", "vbar_last", "com0", "prev_u", "prev_u_valid",
+                 "diverged")
+
+class SwimmerCore:
+    """N swimmers stepped as one batched computation.
+
+    State layout per body (float64): ``y = [theta (n), theta_dot (n), com (2), v (2)]``, the same
+    for both dynamics (the bilinear model is evaluated at vartheta = theta - eta).
+    """
+
+    def __init__(self, cfg: SwimmerConfig, num_envs: int) -> None:
+        self.cfg = cfg
+        self.num_envs = int(num_envs)
+        self._setup()
+
+    # ----------------------------------------------------------------- (re)build derived state
+    def _setup(self) -> None:
+        cfg = self.cfg
+        self.model = m = build_model(cfg)
+        ch = m.chain
+        self.chain = ch
+        self.n = n = ch.n
+        self.l = ch.B_act.shape[1]
+        self.eta = m.posture.eta.copy()
+        self.v_o = m.posture.velocity.copy()
+        self.phi_eta = self.eta @ ch.B  # (n-1,)
+        self.phi_eta_a = self.eta @ ch.B_act  # (l,)
+        self.B_a = ch.B_act
+        self.B_aT = np.ascontiguousarray(ch.B_act.T)
+        self.cost = get_cost(cfg.cost)
+        self.dt = cfg.control_dt
+        self.h = cfg.control_dt / cfg.substeps
+        self.max_steps = max(1, int(round(cfg.episode_seconds / cfg.control_dt)))
+        self.direction = np.array([math.copysign(1.0, cfg.target_speed), 0.0])
+        self.target = abs(cfg.target_speed)
+        self.window = max(1, int(round(m.gait_period / cfg.control_dt)))
+        self.clock_omega = None
+        if cfg.phase_clock == "gait":
+            self.clock_omega = m.gait_omega
+        elif cfg.phase_clock is not None:
+            self.clock_omega = float(cfg.phase_clock)
+        self.obs_dim = (n - 1) + n + 5 + (2 if self.clock_omega is not None else 0)
+        hi = np.concatenate([
+            np.full(n - 1, 2 * np.pi), np.full(n, cfg.max_rate), np.full(4, cfg.max_speed), [np.pi],
+            np.ones(2) if self.clock_omega is not None else np.zeros(0),
+        ])
+        self.obs_high = hi.astype(np.float32)
+        # per-component noise scale: rad, omega_gait rad/s, |v_target| m/s, rad, 1
+        sc = np.concatenate([
+            np.ones(n - 1), np.full(n, m.gait_omega), np.full(4, self.target), [1.0],
+            np.ones(2) if self.clock_omega is not None else np.zeros(0),
+        ])
+        self.obs_noise_scale = cfg.obs_noise * sc
+        self.limits = m.torque_limits.astype(float)
+        self.servo_range = m.servo_range.astype(float)
+        if cfg.dynamics == "bilinear":
+            bm = m.bilinear
+            eta = self.eta
+
+            def acc(theta, dtheta, v, u):
+                return bm.accelerations(theta - eta, dtheta, v, u)
+        else:
+            acc = ch.accelerations
+        self._acc = acc
+        N = self.num_envs
+        self.y = np.zeros((N, 2 * n + 4))
+        self.t = np.zeros(N)
+        self.steps = np.zeros(N, dtype=np.int64)
+        self.com_hist = np.zeros((N, self.window, 2))
+        self.hist_ptr = np.zeros(N, dtype=np.int64)
+        self.vbar_last = np.zeros((N, 2))
+        self.com0 = np.zeros((N, 2))
+        self.prev_u = np.zeros((N, self.l))
+        self.prev_u_valid = np.zeros(N, dtype=bool)
+        self.diverged = np.zeros(N, dtype=bool)
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        for k in ("model", "chain", "_acc", "cost"):
+            d.pop(k, None)
+        return d
+
+    def __setstate__(self, d):
+        state = {k: d[k] for k in _STATE_FIELDS}
+        self.cfg = d["cfg"]
+        self.num_envs = d["num_envs"]
+        self._setup()
+        self.__dict__.update(state)
+
+    # ----------------------------------------------------------------- reset
+    def reset_bodies(self, idx: np.ndarray, rngs, from_rest: bool = False) -> None:
+        """Reset the bodies ``idx`` (int array) drawing noise from ``rngs`` (one Generator per index)."""
+        n, cfg = self.n, self.cfg
+        s = cfg.reset_noise
+        for k, i in enumerate(idx):
+            rng = rngs[k]
+            theta = self.eta + s * rng.uniform(-1.0, 1.0, n)
+            dtheta = np.zeros(n)
+            if from_rest:
+                v = np.zeros(2)
+            else:
+                v = self.v_o * (1.0 + s * rng.uniform(-1.0, 1.0))
+            y = np.concatenate([theta, dtheta, np.zeros(2), v])
+            self.y[i] = y
+            self.t[i] = 0.0
+            self.steps[i] = 0
+            self.diverged[i] = False
+            self.com0[i] = 0.0
+            # a past that moved at the initial velocity, so vbar starts at v
+            ages = (self.window - np.arange(self.window)) * self.dt
+            self.com_hist[i] = -ages[:, None] * v[None, :]
+            self.hist_ptr[i] = 0
+            self.vbar_last[i] = v
+            self.prev_u[i] = 0.0
+            self.prev_u_valid[i] = False  # the first step has no torque rate
+
+    # ----------------------------------------------------------------- dynamics
+    def _deriv(self, y: np.ndarray, u: np.ndarray) -> np.ndarray:
+        n = self.n
+        theta, dtheta, v = y[:, :n], y[:, n:2 * n], y[:, 2 * n + 2:]
+        dd, dv = self._acc(theta, dtheta, v, u)
+        return np.concatenate([dtheta, dd, v, dv], axis=1)
+
+    def _servo(self, y: np.ndarray, setpoint: np.ndarray) -> np.ndarray:
+        n = self.n
+        phi = y[:, :n] @ self.B_a
+        dphi = y[:, n:2 * n] @ self.B_a
+        u = self.cfg.servo_kp * (setpoint - phi) - self.cfg.servo_kd * dphi
+        return np.clip(u, -self.limits, self.limits)
+
+    @staticmethod
+    def _finite(y: np.ndarray) -> np.ndarray:
+        if np.isfinite(y).all():
+            return y
+        return np.where(np.isfinite(y), y, 0.0)
+
+    def _rk4(self, y, h, u, setpoint):
+        servo = setpoint is not None
+        f = self._deriv
+        k1 = f(y, self._servo(y, setpoint) if servo else u)
+        y2 = self._finite(y + 0.5 * h * k1)
+        k2 = f(y2, self._servo(y2, setpoint) if servo else u)
+        y3 = self._finite(y + 0.5 * h * k2)
+        k3 = f(y3, self._servo(y3, setpoint) if servo else u)
+        y4 = self._finite(y + h * k3)
+        k4 = f(y4, self._servo(y4, setpoint) if servo else u)
+        return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _bad(self, y: np.ndarray) -> np.ndarray:
+        n, cfg = self.n, self.cfg
+        fin = np.isfinite(y).all(axis=1)
+        with np.errstate(invalid="ignore"):
+            rate = np.abs(y[:, n:2 * n]).max(axis=1) > cfg.max_rate
+            v = y[:, 2 * n + 2:]
+            speed = (v * v).sum(axis=1) > cfg.max_speed ** 2
+            phi = y[:, :n - 1] - y[:, 1:n]
+            bend = np.abs(phi).max(axis=1) > cfg.joint_limit
+        return ~fin | rate | speed | bend
+
+    def step(self, action: np.ndarray, active: np.ndarray | None = None) -> dict:
+        """Advance all bodies by one control period under actions in [-1, 1] (N, l), float64,
+        already validated and clipped. Bodies with ``active == False`` are not advanced (their
+        results are garbage the caller discards).
+
+        Returns a dict of (N,) arrays: reward, terminated, truncated, and the info quantities.
+        """
+        cfg, n, N = self.cfg, self.n, self.num_envs
+        S, h, dt = cfg.substeps, self.h, self.dt
+        y0 = self.y
+        alive = ~self.diverged if active is None else (active & ~self.diverged)
+        if cfg.action_mode == "torque":
+            u = action * self.limits
+            setpoint = None
+        else:
+            u = None
+            setpoint = self.phi_eta_a + action * self.servo_range
+        cost_fn = self.cost.integrand
+        ch = self.chain
+        y = y0
+        div_now = np.zeros(N, dtype=bool)
+        # trapezoid accumulators over the S+1 substep boundaries
+        u_a = u if u is not None else self._servo(y, setpoint)
+        need_du = cfg.cost == "torque_rate"
+        zeros_u = np.zeros((N, self.l))
+
+        def integrands(yy, uu):
+            th, dth = yy[:, :n], yy[:, n:2 * n]
+            c = cost_fn(ch, th - self.eta, dth, uu, zeros_u) if not need_du else None
+            per_joint = (dth @ self.B_a) * uu
+            return c, per_joint.sum(axis=1), np.maximum(per_joint, 0.0).sum(axis=1)
+
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            c0, p0, pp0 = integrands(y, u_a)
+            acc_c = 0.5 * c0 if c0 is not None else None
+            acc_p, acc_pp = 0.5 * p0, 0.5 * pp0
+            u_sum = 0.5 * u_a
+            for s_ in range(S):
+                y_new = self._rk4(y, h, u, setpoint)
+                bad = self._bad(y_new) & ~div_now
+                if bad.any():
+                    div_now |= bad
+                y = np.where(div_now[:, None], y, y_new)
+                u_b = u if u is not None else self._servo(y, setpoint)
+                c1, p1, pp1 = integrands(y, u_b)
+                w = 0.5 if s_ == S - 1 else 1.0
+                if acc_c is not None:
+                    acc_c = acc_c + w * c1
+                acc_p = acc_p + w * p1
+                acc_pp = acc_pp + w * pp1
+                u_sum = u_sum + w * u_b
+            power = acc_p / S
+            pos_power = acc_pp / S
+            u_mean = u_sum / S
+            if cfg.action_mode == "torque":
+                # exact mean power of a held torque: u . (phi(t+dt) - phi(t)) / dt
+                power = ((y[:, :n] - y0[:, :n]) @ self.B_a * u).sum(axis=1) / dt
+            if need_du:
+                du = np.where(self.prev_u_valid[:, None], (u_mean - self.prev_u) / dt, 0.0)
+                cost_rate = cost_fn(ch, y[:, :n] - self.eta, y[:, n:2 * n], u_mean, du)
+            elif cfg.cost == "power":
+                cost_rate = power
+            else:
+                cost_rate = acc_c / S
+        # commit only active bodies
+        keep = ~alive
+        if keep.any():
+            y = np.where(keep[:, None], y0, y)
+            div_now &= alive
+        self.y = y
+        self.prev_u = np.where(alive[:, None], u_mean, self.prev_u)
+        self.prev_u_valid = self.prev_u_valid | alive
+        self.diverged = self.diverged | div_now
+        self.steps = self.steps + alive
+        self.t = self.steps * dt
+        com = y[:, 2 * n:2 * n + 2]
+        v_step = (com - y0[:, 2 * n:2 * n + 2]) / dt  # exact mean velocity over the period
+        # period-averaged velocity from the com history ring buffer (per-body pointers)
+        rows = np.arange(N)
+        old = self.com_hist[rows, self.hist_ptr]
+        vbar = np.where(alive[:, None], (com - old) / (self.window * dt), self.vbar_last)
+        self.com_hist[rows, self.hist_ptr] = np.where(alive[:, None], com, old)
+        self.hist_ptr = np.where(alive, (self.hist_ptr + 1) % self.window, self.hist_ptr)
+        self.vbar_last = vbar
+        # reward
+        v_target = self.direction * self.target
+        err = (vbar - v_target) / self.target
+        with np.errstate(over="ignore", invalid="ignore"):
+            r = -cfg.w_cost * cost_rate / self.model.c_ref - cfg.w_speed * (err * err).sum(axis=1)
+        r = np.where(np.isfinite(r), r, -cfg.reward_floor)
+        r = np.maximum(r, -cfg.reward_floor)
+        terminated = div_now.copy()
+        remaining = self.max_steps - self.steps + 1  # includes this step
+        r = np.where(terminated, -cfg.reward_floor * remaining, r)
+        truncated = (self.steps >= self.max_steps) & ~terminated
+        dist = (com - self.com0) @ self.direction
+        info = {
+            "cost_rate": np.where(np.isfinite(cost_rate), cost_rate, np.nan),
+            "v_x": v_step[:, 0],
+            "v_y": v_step[:, 1],
+            "power": power,
+            "positive_power": pos_power,
+            "distance": dist,
+            "heading": self.heading(),
+            "diverged": self.diverged.copy(),
+            "time": self.t.copy(),
+        }
+        return {"reward": r, "terminated": terminated, "truncated": truncated, "vbar": vbar, "info": info}
+
+    # ----------------------------------------------------------------- observation
+    def heading(self) -> np.ndarray:
+        return _wrap((self.y[:, :self.n] - self.eta).mean(axis=1))
+
+    def vbar(self) -> np.ndarray:
+        """Velocity averaged over the last nominal gait period (N, 2), global frame."""
+        return self.vbar_last
+
+    def observe(self, rngs=None, idx: np.ndarray | None = None) -> np.ndarray:
+        """Observations float32, clipped to the bounds, never NaN: (N, obs_dim), or the rows
+        ``idx`` only. ``rngs`` (one Generator per row) draw the observation noise."""
+        n = self.n
+        rows = slice(None) if idx is None else np.asarray(idx)
+        y = self.y[rows]
+        th, dth, v = y[:, :n], y[:, n:2 * n], y[:, 2 * n + 2:]
+        d = self.direction
+        dperp = np.array([-d[1], d[0]])
+        vb = self.vbar_last[rows]
+        parts = [
+            th[:, :-1] - th[:, 1:] - self.phi_eta,
+            dth,
+            (v @ d)[:, None], (v @ dperp)[:, None],
+            (vb @ d)[:, None], (vb @ dperp)[:, None],
+            _wrap((th - self.eta).mean(axis=1))[:, None],
+        ]
+        if self.clock_omega is not None:
+            ph = self.clock_omega * self.t[rows]
+            parts += [np.sin(ph)[:, None], np.cos(ph)[:, None]]
+        obs = np.concatenate(parts, axis=1)
+        if rngs is not None and self.cfg.obs_noise > 0:
+            noise = np.stack([rng.standard_normal(self.obs_dim) for rng in rngs])
+            obs = obs + noise * self.obs_noise_scale
+        obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        hi = self.obs_high
+        return np.clip(obs.astype(np.float32), -hi, hi)

@@ -1,0 +1,287 @@
+"""The single swimmer environment, :class:`SwimmerEnv` (``swimenv/Jellyfish-v0``, ``swimenv/Leech-v0``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from swimenv.envs.core import SwimmerConfig, SwimmerCore
+from swimenv.envs.render import RENDER_MODES, SwimmerRenderer
+
+__all__ = ["SwimmerEnv", "validate_actions"]
+
+
+def validate_actions(action, shape: tuple[int, ...]) -> np.ndarray:
+    """Actions as float64 of ``shape``, clipped to [-1, 1].
+
+    :raises ValueError: wrong size, or a NaN / infinite entry.
+    """
+    a = np.asarray(action, dtype=np.float64)
+    if a.size != int(np.prod(shape)):
+        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+    a = a.reshape(shape)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action contains NaN or infinite values: {a}")
+    return np.clip(a, -1.0, 1.0)
+
+
+def _scalar_info(info: dict, i: int) -> dict[str, Any]:
+    out = {}
+    for k, v in info.items():
+        x = v[i]
+        out[k] = bool(x) if isinstance(x, (bool, np.bool_)) else float(x)
+    return out
+
+
+class SwimmerEnv(gym.Env[np.ndarray, np.ndarray]):
+    r"""
+    ## Description
+
+    A planar chain of ``n_links`` rigid links (default 18: the medium-size leech of Blair & Iwasaki,
+    "A further result on the optimal harmonic gait for locomotion of mechanical rectifier systems",
+    appendix: 1.1 g, 107.3 mm) swimming in a resistive-force fluid, eq. (1) of the paper, with
+    springs in the joints that hold a nominal posture at the nominal velocity (eq. 2). Torques at
+    the actuated joints must produce a gait that swims at the target velocity ``target_speed``
+    along the x axis while minimising a Table I cost (input power by default). The globally optimal
+    harmonic gait for the bilinear approximation, eq. (3), is known (:mod:`swimenv.gait`), and
+    scales the reward.
+
+    * ``swimenv/Jellyfish-v0``: the paper's case study, the "U" posture (link angles from
+      pi - 0.068 to 0.068 rad), two arms pushing a central body, target v_x = -0.1 m/s.
+    * ``swimenv/Leech-v0``: the straight chain, undulatory swimming, target v_x = -0.1 m/s.
+
+    The body is open-loop unstable about the nominal posture (real eigenvalues up to ~+110 1/s
+    for the U posture), so holding a gait needs feedback faster than ~10 ms: the default torque
+    control period is 1 ms (see "Arguments" and ``benchmarks/control_period_study.py``).
+
+    ## Action Space
+
+    ``Box(-1, 1, (l,), float32)`` with l the number of actuated joints (17 by default).
+
+    * ``action_mode="torque"`` (default): joint torque u_j = a_j * torque_limit_j, held constant
+      over the control period. The per-joint limits are ``torque_margin`` (3) times the peak
+      |u_j| of the inverse-dynamics torque along the optimal gait theta*(t) at v = v_o (or of the
+      solver's bilinear torque, whichever is larger; floored at 5% of the largest joint's), so a
+      tracking expert never clips. Read them from ``env.unwrapped.torque_limits`` (N m).
+    * ``action_mode="servo"``: joint-angle set points phi_sp,j = phi_eta,j + a_j * servo_range_j
+      (relative to the nominal joint angles) for a PD servo that runs inside the integrator at
+      every RK4 stage: u = clip(kp (phi_sp - phi) - kd phi_dot, -limit, limit), kp = ``servo_kp``
+      = 3e-5 N m/rad, kd = ``servo_kd`` = 9e-8 N m s/rad. ``servo_range`` is ``servo_margin`` (2)
+      times the peak set-point offset an expert needs to produce the optimal gait,
+      |phi* - phi_eta + (u_ff + kd phi*_dot)/kp| (``env.unwrapped.servo_range``, rad).
+
+    Out-of-range actions are clipped to [-1, 1]; a NaN or infinite action raises ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(float32)`` of shape ``(2n + 4,)`` (40 for n = 18), or ``(2n + 6,)`` with ``phase_clock``,
+    SI units, every entry clipped to its bound (so never outside the space, never NaN):
+
+    | Index            | Observation                                                         | Min      | Max     |
+    |------------------|---------------------------------------------------------------------|----------|---------|
+    | 0 … n-2          | joint angles relative to nominal, phi_j - phi_eta,j (rad)            | -2 pi    | 2 pi    |
+    | n-1 … 2n-2       | link angular velocities theta_dot_i (rad/s)                          | -max_rate| max_rate|
+    | 2n-1, 2n         | centre-of-mass velocity along / across the target direction (m/s)   | -max_speed | max_speed |
+    | 2n+1, 2n+2       | the same, averaged over the last nominal gait period: the reward's v̄ | -max_speed | max_speed |
+    | 2n+3             | heading error: mean link angle minus nominal, wrapped (rad)         | -pi      | pi      |
+    | 2n+4, 2n+5       | sin, cos of ``phase_clock`` x time (only with ``phase_clock``)      | -1       | 1       |
+
+    "Along the target direction" is positive when swimming the right way (for the default
+    target -0.1 m/s it is -v_x); "across" is the component rotated +90 degrees from it.
+    ``obs_noise`` adds Gaussian noise of standard deviation ``obs_noise`` times a per-entry scale
+    (1 rad, the gait frequency in rad/s, |target_speed|, 1 rad, 1).
+
+    ## Rewards
+
+    Each step (one control period dt):
+
+        r = -w_cost * c̄ / c_ref - w_speed * |v̄ - v_target|^2 / |v_target|^2,
+
+    * c̄: the Table I integrand of ``cost`` averaged over the control period (trapezoid over the
+      RK4 substeps; exact for power under a held torque; for ``torque_rate`` the rate is the change
+      of the period-mean torque divided by dt);
+    * c_ref: the optimal mean cost of the globally optimal gait for this body, cost and target
+      speed (``swimenv.gait.solve_gait``, amplitude bound 10, computed once and cached);
+    * v̄: the centre-of-mass velocity averaged over the last nominal gait period (2 pi/omega*,
+      rounded to whole steps; the history starts as if the body had moved at its initial
+      velocity), so the oscillation within a stroke is not punished; v_target = (target_speed, 0).
+
+    Defaults w_cost = 1, w_speed = 50: on the bilinear body the cost grows about linearly with
+    the speed at a fixed gait shape, so the reward's optimum lies at ~99% of the target speed with
+    the minimum cost there, where r ≈ -1 per step. The reward is a Python float.
+
+    Each step's reward is clipped below at -``reward_floor`` (r_max = 100). A divergence
+    terminates the episode with reward -r_max x (number of steps left in the episode, this one
+    included), which is at least as bad as any possible remainder of the episode: ending an
+    episode early never pays (discounted or not).
+
+    ``info`` (floats, SI): ``cost_rate`` (c̄), ``v_x``, ``v_y`` (mean over the control period),
+    ``power`` (mean net joint power theta_dot^T B_a u, W), ``positive_power`` (joint work counted
+    without regeneration, sum_j max(phi_dot_j u_j, 0), W), ``distance`` (displacement along the
+    target direction since the reset, m), ``heading`` (rad), ``diverged`` (bool), ``time`` (s).
+
+    ## Starting State
+
+    The nominal posture eta plus uniform noise in ±``reset_noise`` (0.01 rad) on every link
+    angle, at rest in shape (theta_dot = 0), moving at the nominal velocity v_o times
+    (1 ± ``reset_noise``). ``reset(options={"from_rest": True})`` starts with v = 0 instead.
+
+    ## Episode End
+
+    1. Termination (``info["diverged"] = True``): a non-finite state, a link angular velocity
+       above ``max_rate`` (500 rad/s; the optimal gaits stay below ~50), a centre-of-mass speed
+       above ``max_speed`` (1 m/s, ten times the target), or a joint bent past ``joint_limit``
+       (0.9 pi rad, where neighbouring links would fold onto each other). The state is frozen at
+       its last finite value, so the observation is finite.
+    2. Truncation: ``episode_seconds`` (2 s, ~12 periods of the power gait) of simulated time.
+
+    ## Arguments
+
+    ```python
+    >>> import gymnasium as gym, swimenv
+    >>> env = gym.make("swimenv/Jellyfish-v0", cost="bending_rate", dynamics="bilinear")
+    >>> env = gym.make("swimenv:swimenv/Leech-v0")   # imports swimenv itself (module:id form)
+    ```
+
+    | Parameter         | Type          | Default       | Description |
+    |-------------------|---------------|---------------|-------------|
+    | `cost`            | str           | `"power"`     | Table I cost: perturbation, joint_deflection, bending_rate, torque, torque_rate, power |
+    | `target_speed`    | float         | `-0.1`        | signed target v_x (m/s); also the nominal speed of the posture's springs |
+    | `dynamics`        | str           | `"nonlinear"` | `"nonlinear"`: eq. (1); `"bilinear"`: eq. (3), the model the optimal gait is optimal for (actual v in L_vartheta v) |
+    | `n_links`         | int           | `18`          | number of links (leech totals divided evenly) |
+    | `actuated`        | str / list    | `"all"`       | actuated joints: "all", "odd", "even", "1,5,9" (1-based) or 0-based indices |
+    | `action_mode`     | str           | `"torque"`    | `"torque"` or `"servo"` (see Action Space) |
+    | `control_dt`      | float         | 1e-3 / 5e-3   | control period (s), default 1 ms for torque, 5 ms for servo |
+    | `substeps`        | int           | dt / 0.5 ms   | RK4 steps per control period |
+    | `episode_seconds` | float         | `2.0`         | time limit (s) |
+    | `torque_margin`   | float         | `3.0`         | torque limit / expert's peak torque |
+    | `torque_limit`    | float / list  | `None`        | explicit per-joint limits (N m), overriding the margin |
+    | `w_cost`, `w_speed` | float       | `1`, `50`     | reward weights |
+    | `reward_floor`    | float         | `100`         | r_max: per-step reward floor and divergence penalty rate |
+    | `obs_noise`       | float         | `0`           | relative observation noise |
+    | `phase_clock`     | float / "gait"| `None`        | add sin/cos of a clock at this frequency (rad/s); "gait" = the optimal gait's |
+    | `reset_noise`     | float         | `0.01`        | initial noise (rad, relative speed) |
+    | `servo_kp`, `servo_kd`, `servo_margin` | float | 3e-5, 9e-8, 2 | servo gains and set-point range margin |
+    | `joint_limit`, `max_rate`, `max_speed` | float | 0.9 pi, 500, 1 | divergence limits |
+    | `c_ref`, `gait_omega` | float     | `None`        | override the solver's optimal mean cost / frequency (with `torque_limit`, the solver is not called) |
+    | `render_mode`     | str           | `None`        | `"rgb_array"` (and `"human"` where a display exists) |
+
+    With rl-zoo: ``python -m rl_zoo3.train --algo ppo --env swimenv/Jellyfish-v0
+    --gym-packages swimenv`` (the package registers its ids on import).
+
+    ## Vectorized environment
+
+    A native vector env steps all N bodies as one batched numpy computation, with the same
+    trajectories as N single envs seeded ``seed, seed + 1, ...``:
+
+    ```python
+    >>> envs = gym.make_vec("swimenv/Jellyfish-v0", num_envs=256, vectorization_mode="vector_entry_point")
+    >>> envs = gym.make_vec("swimenv/Jellyfish-v0", num_envs=4, vectorization_mode="sync")
+    ```
+
+    For Stable-Baselines3, :class:`swimenv.rl.vec_adapter.SB3VecEnvAdapter` presents it as an SB3
+    ``VecEnv``.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 50}
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.config = SwimmerConfig.from_kwargs(**kwargs)
+        self.core = SwimmerCore(self.config, 1)
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, (self.core.l,), dtype=np.float32)
+        hi = self.core.obs_high
+        self.observation_space = spaces.Box(-hi, hi, dtype=np.float32)
+        self._renderer: SwimmerRenderer | None = None
+        self._from_rest = False
+        self._needs_reset = True
+
+    # ----------------------------------------------------------------- properties for experts / evaluation
+    @property
+    def model(self):
+        """The derived model (posture, chain, gait solution, c_ref, limits); see :class:`SwimmerModel`."""
+        return self.core.model
+
+    @property
+    def torque_limits(self) -> np.ndarray:
+        """Per actuated joint torque limits (N m) that scale a torque action of +-1."""
+        return self.core.limits.copy()
+
+    @property
+    def servo_range(self) -> np.ndarray:
+        """Per actuated joint set-point range (rad) that scales a servo action of +-1."""
+        return self.core.servo_range.copy()
+
+    @property
+    def dt(self) -> float:
+        """Control period (s)."""
+        return self.core.dt
+
+    @property
+    def time(self) -> float:
+        """Simulated time since the reset (s)."""
+        return float(self.core.t[0])
+
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of the physical state [theta (n), theta_dot (n), com (2), v (2)] (float64)."""
+        return self.core.y[0].copy()
+
+    # ----------------------------------------------------------------- gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._from_rest = bool((options or {}).get("from_rest", False))
+        self.core.reset_bodies(np.array([0]), [self.np_random], from_rest=self._from_rest)
+        self._needs_reset = False
+        obs = self.core.observe([self.np_random])[0]
+        if self._renderer is not None:
+            self._renderer.reset()
+        if self.render_mode == "human":
+            self.render()
+        return obs, self._reset_info()
+
+    def _reset_info(self) -> dict[str, Any]:
+        c = self.core
+        n = c.n
+        v = c.y[0, 2 * n + 2:]
+        return {"cost_rate": 0.0, "v_x": float(v[0]), "v_y": float(v[1]), "power": 0.0, "positive_power": 0.0,
+                "distance": 0.0, "heading": float(c.heading()[0]), "diverged": False, "time": 0.0}
+
+    def step(self, action):
+        a = validate_actions(action, (self.core.l,))
+        out = self.core.step(a[None])
+        obs = self.core.observe([self.np_random])[0]
+        info = _scalar_info(out["info"], 0)
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(out["reward"][0]), bool(out["terminated"][0]), bool(out["truncated"][0]), info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("You are calling render method without specifying any render mode. "
+                            'Pass render_mode="rgb_array" to gym.make.')
+            return None
+        if self._renderer is None:
+            self._renderer = SwimmerRenderer(self.core, human=self.render_mode == "human",
+                                             fps=self.metadata["render_fps"])
+        frame = self._renderer.draw(0)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d["_renderer"] = None
+        return d
