@@ -62,7 +62,7 @@ def main() -> None:
     post = u_posture()
     chain = Chain(post.body)
     print("\nn = 18 (U posture body), microseconds per env")
-    print(f"{'N':>6} {'accelerations':>14} {'RK4 step':>10} {'RK4 step/N=1':>13}")
+    print(f"{'N':>6} {'accelerations':>14} {'RK4 step':>10} {'batch gain':>11}")
     rk1 = None
     for N in (1, 64, 1024):
         th, dth, v, u = states(chain, N, post.eta)
@@ -70,7 +70,7 @@ def main() -> None:
         t_acc = best_time(lambda: chain.accelerations(th, dth, v, u))
         t_rk = best_time(lambda: rk4_step(chain, y, DEFAULT_DT, u))
         rk1 = t_rk if rk1 is None else rk1
-        print(f"{N:6d} {1e6 * t_acc / N:14.2f} {1e6 * t_rk / N:10.2f} {rk1 / (t_rk / N):12.1f}x")
+        print(f"{N:6d} {1e6 * t_acc / N:14.2f} {1e6 * t_rk / N:10.2f} {rk1 / (t_rk / N):10.1f}x")
 
     print("\nGrowth with n (batch N = 64), microseconds per env")
     hdr = f"{'n':>5} {'accelerations':>14} {'mass_matrix':>12} {'dense solve':>12} {'solve share':>12}"
