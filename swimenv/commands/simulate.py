@@ -29,8 +29,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="take omega and the phasor from a `swimenv solve --json` output "
                    "(theta_phasor for --mode enforced, torque_phasor for --mode torque)")
     p.add_argument("--omega", type=float, default=40.0, help="gait frequency in rad/s (synthetic wave)")
-    p.add_argument("--amplitude", type=float, default=0.3,
-                   help="synthetic travelling wave: amplitude per link (rad) or per joint (N m)")
+    p.add_argument("--amplitude", type=float, default=None,
+                   help="synthetic travelling wave: amplitude per link in rad (--mode enforced, default 0.3) "
+                   "or per joint in N m (--mode torque, default 2e-5, the scale of the optimal gait's torques)")
     p.add_argument("--wavenumber", type=float, default=1.0, help="synthetic wave: waves along the body")
     p.add_argument("--periods", type=float, default=20.0, help="simulated gait periods (>= 1)")
     p.add_argument("--dt", type=float, default=DEFAULT_DT, help="RK4 step for --mode torque (s)")
@@ -58,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
         phasor = np.array([complex(re, im) for re, im in g[key]])
     else:
         omega = float(args.omega)
-        phasor = _synthetic(n if args.mode == "enforced" else chain.B_act.shape[1], args.amplitude, args.wavenumber)
+        amp = args.amplitude if args.amplitude is not None else (0.3 if args.mode == "enforced" else 2e-5)
+        phasor = _synthetic(n if args.mode == "enforced" else chain.B_act.shape[1], amp, args.wavenumber)
     if not (np.isfinite(omega) and omega > 0):
         raise ValueError(f"--omega must be > 0 rad/s, got {omega}")
     period = 2 * np.pi / omega
