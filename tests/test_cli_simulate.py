@@ -48,9 +48,9 @@ def test_torque_json(capsys):
 
 
 def test_torque_json_divergence(capsys):
-    # the default 0.3 N m per joint is ~1e4 times the gait's torques: flagged, not a crash
+    # 0.3 N m per joint is ~1e4 times the gait's torques: flagged, not a crash
     d = run_json(capsys, "--mode", "torque", "--periods", "1", "--omega", "200", "--posture", "straight",
-                 "--links", "6")
+                 "--links", "6", "--amplitude", "0.3")
     assert d["diverged"] is True and d["mean_velocity"] is None
     assert 0 < d["diverged_at"] <= d["period"]
 
