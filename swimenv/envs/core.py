@@ -326,7 +326,13 @@ class SwimmerCore:
             def acc(theta, dtheta, v, u):
                 return bm.accelerations(theta - eta, dtheta, v, u)
         else:
-            acc = ch.accelerations
+            try:  # O(n) banded solve (swimenv/model/fast.py), ~3x faster than the dense solve at N >= 256
+                from swimenv.model.fast import accelerations_fast
+
+                def acc(theta, dtheta, v, u):
+                    return accelerations_fast(ch, theta, dtheta, v, u)
+            except ImportError:  # pragma: no cover
+                acc = ch.accelerations
         self._acc = acc
         N = self.num_envs
         self.y = np.zeros((N, 2 * n + 4))
