@@ -13,6 +13,7 @@ import sys
 # name -> module; modules are imported only when their command runs (keeps --help fast).
 COMMANDS: dict[str, str] = {
     "simulate": "swimenv.commands.simulate",
+    "render": "swimenv.commands.render",
 }
 
 
