@@ -14,6 +14,8 @@ import sys
 COMMANDS: dict[str, str] = {
     "simulate": "swimenv.commands.simulate",
     "render": "swimenv.commands.render",
+    "train": "swimenv.commands.train",
+    "evaluate": "swimenv.commands.evaluate",
 }
 
 

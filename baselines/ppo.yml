@@ -1,0 +1,86 @@
+# PPO hyperparameters for the swimenv envs, in rl-baselines3-zoo's format.
+#
+# One entry per env id and mode. rl-zoo keys entries by env id only, so the torque agents (the
+# envs' default action mode) use the plain id and work with rl-zoo unchanged:
+#   python -m rl_zoo3.train --algo ppo --env swimenv/Jellyfish-v0 --gym-packages swimenv \
+#          --conf-file baselines/ppo.yml --env-kwargs cost:"'power'" dynamics:"'bilinear'"
+# the other modes are keyed "<id>:<mode>" and read by `swimenv train --mode servo|residual`
+# (swimenv.rl.config falls back from "<id>:<mode>" to "<id>").
+#
+# Why these numbers (details in baselines/README.md):
+# * gamma. rl-zoo's only change for MuJoCo Swimmer is gamma = 0.9999 (PPO fails on Swimmer with
+#   0.99: a myopic agent settles in a poor local optimum; cf. Franceschetti et al. 2022,
+#   arXiv:2208.07587). There the control period is 0.04 s, so the horizon 1/(1-gamma) = 1e4 steps
+#   = 400 s spans the whole 40 s episode and hundreds of strokes. Our control period is 1 ms
+#   (torque) or 5 ms (servo) and the optimal gait's period 2 pi/omega is 0.075-0.21 s
+#   (0.158 s for power): gamma = 0.99 would see 0.1 s, less than one stroke. We ask for a horizon
+#   of 2 s = one episode ~ 13 power-gait periods: gamma = 1 - dt/2 s = 0.9995 (torque, residual)
+#   and 0.9975 (servo). gae_lambda is set so that the advantage horizon 1/(1 - gamma lambda) is
+#   ~0.1 s (~0.6 stroke) in both modes: 0.99 at 1 ms, 0.95 at 5 ms.
+# * policy_kwargs: log_std_init = -3.5 (action noise sd 0.03 of the per-joint range): a prototype
+#   showed that larger initial noise spins the light links past 300 rad/s and kills the episodes.
+#   The residual agent's correction is scaled by 0.2, so log_std_init = -2 gives it about the same
+#   absolute noise (0.2 e^-2 = 0.027).
+# * normalize: observations and rewards. The reward is NOT clipped (clip_reward = 1e9): the env's
+#   divergence penalty must stay worse than any remainder of the episode ("dying never pays"),
+#   which VecNormalize's default clip of 10 would break. Scaling preserves that ordering.
+# * n_steps: one 2 s episode per env per rollout in torque mode (2048 x 4 envs = 8192 steps).
+
+swimenv/Jellyfish-v0: &torque
+  n_timesteps: !!float 2e6
+  policy: MlpPolicy
+  n_envs: 4
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'clip_reward': 1.0e9}"
+  n_steps: 2048
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.9995
+  gae_lambda: 0.99
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-3.5, activation_fn=nn.Tanh, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+
+swimenv/Jellyfish-v0:torque:
+  <<: *torque
+
+swimenv/Jellyfish-v0:servo: &servo
+  <<: *torque
+  env_kwargs: {action_mode: servo}
+  n_steps: 1024
+  gamma: 0.9975
+  gae_lambda: 0.95
+
+swimenv/Jellyfish-v0:residual: &residual
+  <<: *torque
+  policy_kwargs: "dict(log_std_init=-2.0, activation_fn=nn.Tanh, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+  vec_env_wrapper:
+    - swimenv.rl.residual.ResidualVecEnv:
+        scale: 0.2
+        expert: matched
+
+swimenv/Leech-v0:
+  <<: *torque
+
+swimenv/Leech-v0:torque:
+  <<: *torque
+
+swimenv/Leech-v0:servo:
+  <<: *servo
+
+swimenv/Leech-v0:residual:
+  <<: *residual
+
+# Stand-in used by tests/test_rl.py to exercise the training plumbing on a tiny classic env.
+Pendulum-v1:
+  n_timesteps: !!float 4e3
+  policy: MlpPolicy
+  n_envs: 2
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'clip_reward': 1.0e9}"
+  n_steps: 256
+  batch_size: 128
+  n_epochs: 2
+  gamma: 0.98
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=[32, 32])"

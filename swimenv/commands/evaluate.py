@@ -1,0 +1,64 @@
+"""``swimenv evaluate``: evaluate the expert or a trained agent (see :mod:`swimenv.rl.evaluate`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+NAME = "evaluate"
+HELP = ("Evaluate a policy (expert, expert-matched, or a trained model PATH / run directory) over "
+        "K episodes: mean and sd, after a start-up transient, of the mean Table I cost, v_x, |v_y|, "
+        "heading drift, cost of transport, success rate, gait frequency, joint amplitudes and "
+        "positive joint power (SI units).")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--policy", required=True, help="expert | expert-matched | PATH (model .zip or run directory)")
+    p.add_argument("--env", default=None, help="Gymnasium id (default: the run's for a PATH policy)")
+    p.add_argument("--dynamics", choices=["nonlinear", "bilinear"], default=None, help="env dynamics")
+    p.add_argument("--cost", default=None, help="Table I cost (env kwarg)")
+    p.add_argument("--mode", choices=["torque", "servo"], default=None,
+                   help="action interface of the expert (default: the env's, torque)")
+    p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="extra env kwarg (repeatable)")
+    p.add_argument("--episodes", type=int, default=8, help="episodes K (run in parallel, seeds seed..seed+K-1)")
+    p.add_argument("--seed", type=int, default=1000, help="first episode seed")
+    p.add_argument("--transient", type=float, default=None,
+                   help="start-up transient excluded from the metrics, s (default 0.5)")
+    p.add_argument("--stochastic", action="store_true", help="sample the agent's actions (default deterministic)")
+    p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
+
+
+def run(args: argparse.Namespace) -> int:
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from swimenv.commands.train import parse_kv
+    from swimenv.rl.evaluate import TRANSIENT_SECONDS, evaluate_policy_spec
+
+    over = parse_kv(args.env_kwarg)
+    if args.dynamics:
+        over["dynamics"] = args.dynamics
+    if args.cost:
+        over["cost"] = args.cost
+    if args.mode:
+        over["action_mode"] = args.mode
+    res = evaluate_policy_spec(args.policy, args.env, episodes=args.episodes, seed=args.seed, env_overrides=over,
+                               transient=TRANSIENT_SECONDS if args.transient is None else args.transient,
+                               deterministic=not args.stochastic)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    f = lambda k, s=1.0, fmt=".4g": ("n/a" if res.get(k) is None else  # noqa: E731
+                                     f"{s * res[k]:{fmt}} ± {s * (res.get(k + '_sd') or 0):{fmt}}")
+    print(f"{res['policy']} on {res['env_id']} {res['env_kwargs']}: {res['episodes']} episodes, "
+          f"metrics after {res['transient']:g} s")
+    print(f"  mean cost          {f('mean_cost')}")
+    print(f"  v_x                {f('v_x', 1e3)} mm/s (target {1e3 * res['target_speed']:.4g})")
+    print(f"  |v_y|              {f('abs_v_y', 1e3)} mm/s")
+    print(f"  heading drift      {f('heading_drift')} rad/s")
+    print(f"  cost of transport  {f('cost_of_transport')}")
+    print(f"  success rate       {f('success_rate')}")
+    print(f"  gait frequency     {f('gait_frequency')} rad/s")
+    print(f"  positive power     {f('positive_power', 1e3)} mW (net {f('net_power', 1e3)} mW)")
+    if res.get("joint_amplitudes"):
+        print("  joint amplitudes   " + " ".join(f"{a:.3f}" for a in res["joint_amplitudes"]) + " rad")
+    return 0

@@ -1,0 +1,73 @@
+"""``swimenv train``: train a PPO agent on a swimmer env (resumable; see :mod:`swimenv.rl.train`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+NAME = "train"
+HELP = ("Train a Stable-Baselines3 agent (PPO) on a swimmer env with the hyperparameters of "
+        "baselines/<algo>.yml (rl-zoo format): native vector env, VecNormalize, evaluation, atomic "
+        "checkpoints (model + normalization statistics side by side), TensorBoard logs; --resume "
+        "continues from the last checkpoint.")
+
+
+def parse_kv(items: list[str] | None) -> dict:
+    """KEY=VALUE pairs; values parsed as JSON when possible (numbers, true/false, lists), else strings."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"expected KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k.strip()] = v
+    return out
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--env", required=True, help="Gymnasium id, e.g. swimenv/Jellyfish-v0")
+    p.add_argument("--cost", default=None, help="Table I cost (env kwarg cost; default: the env's, power)")
+    p.add_argument("--algo", default="ppo", choices=["ppo"], help="RL algorithm")
+    p.add_argument("--mode", default="torque", choices=["torque", "servo", "residual"],
+                   help="torque: PPO on joint torques; servo: PPO on servo set points; "
+                        "residual: PPO adds a bounded torque correction to the expert's")
+    p.add_argument("--timesteps", type=int, default=None, help="env-step budget (default: n_timesteps of the entry)")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--out", required=True, help="output directory of the run")
+    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.add_argument("--n-envs", type=int, default=None, help="bodies stepped in one batch (default: the entry's)")
+    p.add_argument("--dynamics", choices=["nonlinear", "bilinear"], default=None, help="env dynamics")
+    p.add_argument("--config", default=None, help="hyperparameter YAML (default: baselines/<algo>.yml)")
+    p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="extra env kwarg (repeatable)")
+    p.add_argument("--hyper", action="append", metavar="KEY=VALUE",
+                   help="override a hyperparameter of the entry (repeatable), e.g. --hyper n_steps=512")
+    p.add_argument("--eval-freq", type=int, default=None, help="evaluate every N env steps")
+    p.add_argument("--save-freq", type=int, default=None, help="checkpoint every N env steps")
+    p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from dataclasses import asdict
+
+    from swimenv.rl.train import train
+
+    res = train(args.env, mode=args.mode, algo=args.algo, cost=args.cost, dynamics=args.dynamics,
+                timesteps=args.timesteps, seed=args.seed, out=args.out, resume=args.resume, n_envs=args.n_envs,
+                config=args.config, env_overrides=parse_kv(args.env_kwarg), hyper_overrides=parse_kv(args.hyper),
+                eval_freq=args.eval_freq, save_freq=args.save_freq, n_eval_episodes=args.eval_episodes,
+                progress_bar=not args.no_progress, verbose=args.verbose)
+    if args.json:
+        print(json.dumps(asdict(res)))
+    elif res.already_done:
+        print(f"{args.out}: already trained for {res.num_timesteps} steps (model {res.model_path})")
+    else:
+        print(f"trained {res.session_timesteps} steps in {res.seconds:.1f} s ({res.steps_per_second:.0f} steps/s), "
+              f"{res.num_timesteps} in total{' (resumed)' if res.resumed else ''}; model: {res.model_path}")
+    return 0

@@ -1,0 +1,310 @@
+"""Hyperparameters in rl-baselines3-zoo's YAML format (``baselines/*.yml``).
+
+An rl-zoo hyperparameter file maps an environment id to a dict of settings::
+
+    swimenv/Jellyfish-v0:
+      n_timesteps: !!float 2e6
+      policy: MlpPolicy
+      n_envs: 4
+      normalize: "{'norm_obs': True, 'norm_reward': False}"
+      gamma: 0.9997
+      policy_kwargs: "dict(log_std_init=-3.5, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
+      env_kwargs: {action_mode: torque}
+
+Keys that rl-zoo handles itself (``n_timesteps``, ``policy``, ``n_envs``, ``normalize``,
+``normalize_kwargs``, ``env_kwargs``, ``env_wrapper``, ``vec_env_wrapper``, ``callback``,
+``frame_stack``, ``policy_kwargs`` as a Python-expression string, ``lin_<x>`` schedules for
+``learning_rate`` / ``clip_range``) are understood here the same way; every other key goes to the
+algorithm's constructor, exactly as in rl-zoo. YAML anchors / merge keys (``<<: *defaults``) work.
+
+rl-zoo has one entry per env id. We need one per env id *and* mode, so an entry may also be keyed
+``<env id>:<mode>`` (e.g. ``swimenv/Jellyfish-v0:servo``); :func:`load_hyperparams` looks up
+``id:mode`` first and falls back to ``id``. The plain-id entries are the torque-mode agents and
+can be used by rl-zoo unchanged (``python -m rl_zoo3.train --algo ppo --env swimenv/Jellyfish-v0
+--gym-packages swimenv --conf-file baselines/ppo.yml``).
+
+This module imports neither torch nor stable-baselines3 (only :func:`build_policy_kwargs` needs
+torch, and imports it lazily).
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["Hyperparams", "load_hyperparams", "default_config_path", "parse_schedule", "parse_dict_string",
+           "horizon_gamma"]
+
+# Keys consumed by the training script rather than passed to the algorithm (as in rl-zoo).
+_ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "normalize_kwargs", "env_kwargs", "env_wrapper",
+             "vec_env_wrapper", "callback", "frame_stack", "policy_kwargs", "eval_freq", "n_eval_episodes",
+             "save_freq")
+
+
+def default_config_path(algo: str = "ppo") -> Path:
+    """``baselines/<algo>.yml`` of the source checkout (the repository root holds ``baselines/``)."""
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        cand = parent / "baselines" / f"{algo}.yml"
+        if cand.is_file():
+            return cand
+    env = os.environ.get("SWIMENV_BASELINES")
+    if env:
+        return Path(env) / f"{algo}.yml"
+    raise FileNotFoundError(f"no baselines/{algo}.yml found above {here.parent}; pass --config FILE.yml "
+                            "or set SWIMENV_BASELINES to the folder that holds it")
+
+
+def horizon_gamma(horizon_seconds: float, control_dt: float) -> float:
+    """The discount whose effective horizon 1/(1 - gamma) steps spans ``horizon_seconds``."""
+    steps = horizon_seconds / control_dt
+    if not steps > 1:
+        raise ValueError(f"the horizon must span more than one control period, got {steps:.3g} steps")
+    return 1.0 - 1.0 / steps
+
+
+def parse_schedule(value):
+    """rl-zoo's ``lin_<x>`` (linear decay from x to 0) -> a callable of progress_remaining; numbers pass."""
+    if isinstance(value, str):
+        if value.startswith("lin_"):
+            start = float(value[4:])
+
+            def schedule(progress_remaining: float) -> float:
+                return progress_remaining * start
+
+            schedule.__name__ = f"lin_{start:g}"
+            return schedule
+        return float(value)
+    return value
+
+
+def _safe_eval(expr: str, names: dict[str, Any]):
+    """Evaluate rl-zoo's ``"dict(...)"`` strings without ``eval``: literals, dict(), lists, names."""
+    tree = ast.parse(expr.strip().replace("\n", " "), mode="eval")
+
+    def ev(node):
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant):
+            return node.value
+        if isinstance(node, (ast.List, ast.Tuple)):
+            vals = [ev(e) for e in node.elts]
+            return vals if isinstance(node, ast.List) else tuple(vals)
+        if isinstance(node, ast.Dict):
+            return {ev(k): ev(v) for k, v in zip(node.keys, node.values)}
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+            v = ev(node.operand)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+            return {kw.arg: ev(kw.value) for kw in node.keywords}
+        if isinstance(node, ast.Attribute):  # nn.ReLU, th.nn.Tanh ...
+            parts = []
+            cur = node
+            while isinstance(cur, ast.Attribute):
+                parts.append(cur.attr)
+                cur = cur.value
+            if isinstance(cur, ast.Name):
+                parts.append(cur.id)
+            dotted = ".".join(reversed(parts))
+            if dotted in names:
+                return names[dotted]
+            return _Symbol(dotted)
+        if isinstance(node, ast.Name):
+            if node.id in names:
+                return names[node.id]
+            if node.id in ("True", "False", "None"):
+                return {"True": True, "False": False, "None": None}[node.id]
+            return _Symbol(node.id)
+        raise ValueError(f"unsupported expression in hyperparameter string: {ast.dump(node)[:80]}")
+
+    return ev(tree)
+
+
+@dataclass(frozen=True)
+class _Symbol:
+    """A dotted name (e.g. ``nn.ReLU``) kept symbolic until torch is imported."""
+
+    name: str
+
+    def __repr__(self) -> str:
+        return self.name
+
+
+def parse_dict_string(value) -> dict:
+    """``"dict(a=1)"`` / ``"{'a': 1}"`` / a mapping / None -> a plain dict (symbols left symbolic)."""
+    if value is None:
+        return {}
+    if isinstance(value, dict):
+        return copy.deepcopy(value)
+    if isinstance(value, str):
+        out = _safe_eval(value, {})
+        if not isinstance(out, dict):
+            raise ValueError(f"expected a dict expression, got {value!r}")
+        return out
+    raise ValueError(f"expected a dict or a dict expression string, got {type(value).__name__}")
+
+
+def _resolve_symbols(obj):
+    if isinstance(obj, _Symbol):
+        import torch.nn as nn  # lazy: only training needs torch
+
+        name = obj.name.split(".")[-1]
+        if hasattr(nn, name):
+            return getattr(nn, name)
+        raise ValueError(f"unknown name {obj.name!r} in policy_kwargs (torch.nn classes are allowed)")
+    if isinstance(obj, dict):
+        return {k: _resolve_symbols(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_resolve_symbols(v) for v in obj]
+    if isinstance(obj, tuple):
+        return tuple(_resolve_symbols(v) for v in obj)
+    return obj
+
+
+def _jsonable(obj):
+    if isinstance(obj, _Symbol):
+        return obj.name
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+@dataclass(frozen=True)
+class Hyperparams:
+    """One rl-zoo entry, split into what the trainer consumes and what the algorithm receives.
+
+    :param key: the YAML key that was used (``id`` or ``id:mode``).
+    :param n_timesteps: training budget in env steps.
+    :param policy: SB3 policy name.
+    :param n_envs: bodies stepped in one batch by the native vector env.
+    :param normalize: whether to wrap in VecNormalize; ``normalize_kwargs`` its arguments.
+    :param env_kwargs: keyword arguments for ``gymnasium.make_vec`` / ``gymnasium.make``.
+    :param vec_env_wrapper: list of ``(dotted class name, kwargs)`` applied to the VecEnv in order
+        (below VecNormalize), rl-zoo's ``vec_env_wrapper``.
+    :param policy_kwargs: symbolic policy kwargs (see :meth:`resolved_policy_kwargs`).
+    :param algo_kwargs: everything else, passed to the algorithm (``gamma``, ``n_steps`` ...).
+    """
+
+    key: str
+    n_timesteps: int
+    policy: str = "MlpPolicy"
+    n_envs: int = 4
+    normalize: bool = True
+    normalize_kwargs: dict = field(default_factory=dict)
+    env_kwargs: dict = field(default_factory=dict)
+    vec_env_wrapper: tuple = ()
+    policy_kwargs: dict = field(default_factory=dict)
+    algo_kwargs: dict = field(default_factory=dict)
+    eval_freq: int = 20_000
+    n_eval_episodes: int = 4
+    save_freq: int = 50_000
+
+    def resolved_policy_kwargs(self) -> dict:
+        """policy_kwargs with ``nn.ReLU``-style names replaced by torch classes."""
+        return _resolve_symbols(self.policy_kwargs)
+
+    def resolved_algo_kwargs(self) -> dict:
+        """algo kwargs with ``lin_<x>`` schedules turned into callables."""
+        out = dict(self.algo_kwargs)
+        for k in ("learning_rate", "clip_range", "clip_range_vf"):
+            if k in out:
+                out[k] = parse_schedule(out[k])
+        return out
+
+    def with_overrides(self, **changes) -> Hyperparams:
+        """A copy with top-level fields replaced; unknown names go to ``algo_kwargs``."""
+        fields = {f for f in self.__dataclass_fields__}
+        top = {k: v for k, v in changes.items() if k in fields}
+        algo = {k: v for k, v in changes.items() if k not in fields}
+        new = dict(self.__dict__)
+        new.update(top)
+        if algo:
+            new["algo_kwargs"] = {**self.algo_kwargs, **algo}
+        return Hyperparams(**new)
+
+    def to_json(self) -> dict:
+        """A JSON-able record (for run.json)."""
+        return _jsonable({
+            "key": self.key, "n_timesteps": self.n_timesteps, "policy": self.policy, "n_envs": self.n_envs,
+            "normalize": self.normalize, "normalize_kwargs": self.normalize_kwargs, "env_kwargs": self.env_kwargs,
+            "vec_env_wrapper": [list(w) for w in self.vec_env_wrapper], "policy_kwargs": self.policy_kwargs,
+            "algo_kwargs": self.algo_kwargs, "eval_freq": self.eval_freq, "n_eval_episodes": self.n_eval_episodes,
+            "save_freq": self.save_freq,
+        })
+
+
+def _parse_wrappers(value) -> tuple:
+    """rl-zoo's wrapper spec: a name, a ``{name: kwargs}``, or a list of either."""
+    if value is None:
+        return ()
+    items = value if isinstance(value, list) else [value]
+    out = []
+    for item in items:
+        if isinstance(item, str):
+            out.append((item, {}))
+        elif isinstance(item, dict) and len(item) == 1:
+            (name, kw), = item.items()
+            out.append((name, dict(kw or {})))
+        else:
+            raise ValueError(f"bad wrapper spec {item!r}: expected 'module.Class' or {{module.Class: {{kwargs}}}}")
+    return tuple(out)
+
+
+def entry_to_hyperparams(key: str, entry: dict) -> Hyperparams:
+    """Split one rl-zoo entry (a mapping) into :class:`Hyperparams`."""
+    if not isinstance(entry, dict):
+        raise ValueError(f"entry {key!r} must be a mapping, got {type(entry).__name__}")
+    e = dict(entry)
+    if "n_timesteps" not in e:
+        raise ValueError(f"entry {key!r} has no n_timesteps")
+    normalize = e.pop("normalize", False)
+    norm_kwargs = parse_dict_string(e.pop("normalize_kwargs", None))
+    if isinstance(normalize, str):  # rl-zoo: normalize: "{'norm_obs': True, 'norm_reward': False}"
+        norm_kwargs = {**parse_dict_string(normalize), **norm_kwargs}
+        normalize = True
+    for k in ("env_wrapper", "frame_stack", "callback"):
+        if e.get(k):
+            raise ValueError(f"entry {key!r}: {k!r} is not supported by swimenv train (use vec_env_wrapper)")
+        e.pop(k, None)
+    return Hyperparams(
+        key=key,
+        n_timesteps=int(float(e.pop("n_timesteps"))),
+        policy=str(e.pop("policy", "MlpPolicy")),
+        n_envs=int(e.pop("n_envs", 4)),
+        normalize=bool(normalize),
+        normalize_kwargs=norm_kwargs,
+        env_kwargs=parse_dict_string(e.pop("env_kwargs", None)),
+        vec_env_wrapper=_parse_wrappers(e.pop("vec_env_wrapper", None)),
+        policy_kwargs=parse_dict_string(e.pop("policy_kwargs", None)),
+        eval_freq=int(float(e.pop("eval_freq", 20_000))),
+        n_eval_episodes=int(e.pop("n_eval_episodes", 4)),
+        save_freq=int(float(e.pop("save_freq", 50_000))),
+        algo_kwargs=e,
+    )
+
+
+def load_hyperparams(env_id: str, mode: str | None = None, path: str | os.PathLike | None = None,
+                     algo: str = "ppo") -> Hyperparams:
+    """The entry for ``env_id:mode`` (or ``env_id``) in ``path`` (default ``baselines/<algo>.yml``)."""
+    import yaml
+
+    path = Path(path) if path is not None else default_config_path(algo)
+    try:
+        with open(path) as fh:
+            data = yaml.safe_load(fh)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping of env ids to hyperparameters")
+    keys = ([f"{env_id}:{mode}"] if mode else []) + [env_id]
+    for key in keys:
+        if key in data:
+            return entry_to_hyperparams(key, data[key])
+    known = ", ".join(k for k in data if not str(k).startswith("_"))
+    raise ValueError(f"{path}: no entry {' or '.join(repr(k) for k in keys)} (known: {known})")
