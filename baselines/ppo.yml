@@ -24,14 +24,16 @@
 # * normalize: observations and rewards. The reward is NOT clipped (clip_reward = 1e9): the env's
 #   divergence penalty must stay worse than any remainder of the episode ("dying never pays"),
 #   which VecNormalize's default clip of 10 would break. Scaling preserves that ordering.
-# * n_steps: one 2 s episode per env per rollout in torque mode (2048 x 4 envs = 8192 steps).
+# * n_envs / n_steps: 16 bodies in one batched step (the env's per-call overhead dominates at 4:
+#   PPO ran 1.5k steps/s with 4 envs, 2.3k with 8, 2.9k with 16, one thread); rollouts of 8192
+#   steps (16 x 512 = 0.5 s per body) in torque mode, 4096 (16 x 256 = 1.28 s) in servo mode.
 
 swimenv/Jellyfish-v0: &torque
   n_timesteps: !!float 2e6
   policy: MlpPolicy
-  n_envs: 4
+  n_envs: 16
   normalize: "{'norm_obs': True, 'norm_reward': True, 'clip_reward': 1.0e9}"
-  n_steps: 2048
+  n_steps: 512
   batch_size: 256
   n_epochs: 10
   gamma: 0.9995
@@ -49,7 +51,7 @@ swimenv/Jellyfish-v0:torque:
 swimenv/Jellyfish-v0:servo: &servo
   <<: *torque
   env_kwargs: {action_mode: servo}
-  n_steps: 1024
+  n_steps: 256
   gamma: 0.9975
   gae_lambda: 0.95
 

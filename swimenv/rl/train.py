@@ -93,27 +93,10 @@ class TrainResult:
 
 
 # ---------------------------------------------------------------------------- environments
-def _adapter_factory():
-    """The SB3 VecEnv adapter of the native vector env (swimenv.rl.vec_adapter), or None."""
-    try:
-        mod = importlib.import_module("swimenv.rl.vec_adapter")
-    except ImportError:
-        return None
-    for name in ("make_sb3_vec_env", "to_sb3", "SB3VecEnvAdapter", "SB3VecEnv", "VecEnvAdapter", "GymnasiumVecEnvAdapter"):
-        f = getattr(mod, name, None)
-        if f is not None:
-            return f
-    from stable_baselines3.common.vec_env import VecEnv
-
-    for obj in vars(mod).values():
-        if isinstance(obj, type) and issubclass(obj, VecEnv) and obj.__module__ == mod.__name__:
-            return obj
-    return None
-
-
 def make_venv(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = None):
-    """An SB3 VecEnv of ``n_envs`` bodies: the native batched vector env through the adapter when
-    the env provides one, else SB3's DummyVecEnv of single envs (any Gymnasium id)."""
+    """An SB3 VecEnv of ``n_envs`` bodies: for swimenv ids the native batched vector env through
+    :func:`swimenv.rl.vec_adapter.make_sb3_vec_env` (one batched call steps all bodies); for other
+    Gymnasium ids (stand-ins in tests) SB3's DummyVecEnv of single envs."""
     import gymnasium as gym
 
     import swimenv  # noqa: F401  (registers the ids)
@@ -122,17 +105,14 @@ def make_venv(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = Non
     n_envs = int(n_envs)
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
-    factory = _adapter_factory() if env_id.startswith("swimenv/") else None
-    if factory is not None:
-        vec = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
-        venv = factory(vec)
+    if env_id.startswith("swimenv/"):
+        from swimenv.rl.vec_adapter import make_sb3_vec_env
+
+        venv = make_sb3_vec_env(env_id, num_envs=n_envs, seed=None, **env_kwargs)
     else:
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        def mk(i):
-            return lambda: gym.make(env_id, **env_kwargs)
-
-        venv = DummyVecEnv([mk(i) for i in range(n_envs)])
+        venv = DummyVecEnv([lambda: gym.make(env_id, **env_kwargs) for _ in range(n_envs)])
     venv.seed(int(seed))
     return venv
 

@@ -1,0 +1,244 @@
+"""The RL layer: config loading, PPO smoke training (checkpoint, kill, resume, save, reload,
+evaluate), evaluation metrics, the residual wrapper, and clear errors for bad policy files.
+
+Kept short: tiny episodes (0.1 s = 100 torque steps), tiny rollouts, one thread.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+
+from swimenv.cli import main  # noqa: E402
+from swimenv.rl.config import entry_to_hyperparams, load_hyperparams, parse_schedule  # noqa: E402
+from swimenv.rl.evaluate import episode_metrics, gait_spectrum, summarize  # noqa: E402
+
+ENV = "swimenv/Jellyfish-v0"
+REPO = Path(__file__).resolve().parents[1]
+# tiny episodes and rollouts; everything else is the real env and the real baselines/ppo.yml entry
+SMOKE_ENV = {"episode_seconds": 0.1, "c_ref": 1e-3, "gait_omega": 40.0, "torque_limit": 1.5e-4}  # TEMP
+SMOKE_HYPER = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}
+
+
+def _kv(d: dict) -> list[str]:
+    out = []
+    for k, v in d.items():
+        out += ["--env-kwarg" if k in SMOKE_ENV else "--hyper", f"{k}={json.dumps(v)}"]
+    return out
+
+
+# ---------------------------------------------------------------------------- config
+def test_config_entries_follow_rl_zoo_format():
+    hp = load_hyperparams(ENV, "torque")
+    assert hp.key == f"{ENV}:torque"
+    assert hp.normalize and hp.normalize_kwargs["clip_reward"] >= 1e6  # the divergence penalty must not be clipped
+    assert hp.resolved_policy_kwargs()["log_std_init"] == pytest.approx(-3.5)
+    # gamma's horizon spans many gait periods (>= 10 power periods of 0.158 s) at the 1 ms torque period
+    assert 1e-3 / (1 - hp.algo_kwargs["gamma"]) >= 10 * 0.158
+    servo = load_hyperparams(ENV, "servo")
+    assert servo.env_kwargs["action_mode"] == "servo"
+    assert 5e-3 / (1 - servo.algo_kwargs["gamma"]) >= 10 * 0.158
+    res = load_hyperparams("swimenv/Leech-v0", "residual")
+    assert res.vec_env_wrapper[0][0] == "swimenv.rl.residual.ResidualVecEnv"
+    # the plain id (rl-zoo's key) is the torque entry and carries only keys rl-zoo knows
+    plain = load_hyperparams(ENV)
+    assert plain.key == ENV and not plain.env_kwargs and not plain.vec_env_wrapper
+    with pytest.raises(ValueError, match="no entry"):
+        load_hyperparams("NoSuchEnv-v0", "torque")
+
+
+def test_config_parses_zoo_strings_and_schedules():
+    hp = entry_to_hyperparams("X-v0", {
+        "n_timesteps": "1e5", "normalize": "{'norm_obs': True, 'norm_reward': False}",
+        "policy_kwargs": "dict(log_std_init=-2, activation_fn=nn.ReLU, net_arch=[dict(pi=[64], vf=[64])])",
+        "learning_rate": "lin_3e-4", "gamma": 0.999})
+    assert hp.n_timesteps == 100_000 and hp.normalize and hp.normalize_kwargs == {"norm_obs": True, "norm_reward": False}
+    import torch.nn as nn
+
+    pk = hp.resolved_policy_kwargs()
+    assert pk["activation_fn"] is nn.ReLU and pk["net_arch"] == [{"pi": [64], "vf": [64]}]
+    lr = hp.resolved_algo_kwargs()["learning_rate"]
+    assert lr(1.0) == pytest.approx(3e-4) and lr(0.5) == pytest.approx(1.5e-4)
+    assert parse_schedule(0.1) == 0.1
+    with pytest.raises(ValueError):
+        entry_to_hyperparams("X-v0", {"n_timesteps": 1, "policy_kwargs": "dict(a=__import__('os'))"})
+
+
+# ---------------------------------------------------------------------------- metrics
+def test_gait_spectrum_recovers_frequency_amplitude_and_phase():
+    dt, w = 1e-3, 39.7
+    t = np.arange(1500) * dt
+    amp = np.linspace(0.1, 0.5, 5)
+    ph = -0.6 * np.arange(5)
+    phi = 0.2 + amp * np.cos(w * t[:, None] + ph)
+    west, hat = gait_spectrum(phi, dt)
+    assert west == pytest.approx(w, rel=2e-3)
+    assert np.abs(hat) == pytest.approx(amp, rel=2e-2)
+    rel = np.angle(hat * np.conj(hat[0]))
+    assert rel == pytest.approx(ph - ph[0], abs=2e-2)
+
+
+def test_episode_metrics_and_success():
+    dt, T = 1e-3, 1000
+    t = np.arange(T) * dt
+    tr = {"cost_rate": np.full(T, 1e-3), "v_x": np.full(T, -0.098), "v_y": 0.01 * np.sin(40 * t),
+          "heading": 0.002 * t, "power": np.full(T, 1e-3), "positive_power": np.full(T, 3e-3),
+          "reward": -np.ones(T), "phi": 0.3 * np.cos(40 * t[:, None] + np.zeros(3)), "diverged": False}
+    m = episode_metrics(tr, dt, -0.1, transient=0.5)
+    assert m.success and m.mean_cost == pytest.approx(1e-3) and m.v_x == pytest.approx(-0.098)
+    assert m.cost_of_transport == pytest.approx(1e-3 / 0.098) and m.heading_drift == pytest.approx(0.002)
+    assert m.gait_frequency == pytest.approx(40, rel=1e-2) and m.joint_amplitudes == pytest.approx([0.3] * 3, rel=2e-2)
+    slow = episode_metrics({**tr, "v_x": np.full(T, -0.09)}, dt, -0.1, transient=0.5)
+    assert not slow.success
+    s = summarize([m, slow])
+    assert s["success_rate"] == 0.5 and s["v_x"] == pytest.approx(-0.094) and s["v_x_sd"] == pytest.approx(0.004)
+    for key in ("mean_cost", "v_x", "abs_v_y", "heading_drift", "cost_of_transport", "success_rate",
+                "gait_frequency", "joint_amplitudes", "positive_power"):
+        assert key in s and f"{key}_sd" in s
+
+
+# ---------------------------------------------------------------------------- PPO smoke
+def _train_cli(out: Path, timesteps: int, *extra: str) -> int:
+    return main(["train", "--env", ENV, "--mode", "torque", "--timesteps", str(timesteps), "--seed", "3",
+                 "--out", str(out), "--eval-freq", "128", "--save-freq", "128", "--eval-episodes", "2",
+                 "--no-progress", *_kv(SMOKE_ENV), *_kv(SMOKE_HYPER), *extra])
+
+
+def test_ppo_smoke_train_checkpoint_resume_reload_evaluate(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert _train_cli(out, 256) == 0
+    ck = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert ck["num_timesteps"] == 256
+    assert (out / "checkpoints" / ck["model"]).is_file() and (out / "checkpoints" / ck["vecnormalize"]).is_file()
+    assert (out / "model.zip").is_file() and (out / "model.vecnormalize.pkl").is_file()
+    assert list((out / "tb").rglob("events.out.tfevents.*"))
+    rows = (out / "eval.csv").read_text().splitlines()
+    assert rows[0].startswith("timesteps,") and len(rows) == 3  # evaluations at 128 and 256 steps
+    # a second run into the same directory without --resume is refused (one-line error, exit 2)
+    capsys.readouterr()
+    assert _train_cli(out, 512) == 2
+    assert "--resume" in capsys.readouterr().err
+    # resume: continues the budget from the checkpoint, same TensorBoard run, learning curve extended
+    assert _train_cli(out, 512, "--resume") == 0
+    res = json.loads((out / "result.json").read_text())
+    assert res["num_timesteps"] == 512 and res["session_timesteps"] == 256 and res["resumed"]
+    assert len((out / "eval.csv").read_text().splitlines()) == 5
+    assert len(list((out / "tb").iterdir())) == 1
+    # resuming a finished run does nothing
+    assert _train_cli(out, 512, "--resume") == 0
+    assert "already trained" in capsys.readouterr().out
+    # reload and evaluate through the CLI
+    capsys.readouterr()
+    assert main(["evaluate", "--policy", str(out), "--episodes", "2", "--transient", "0.02", "--json"]) == 0
+    ev = json.loads(capsys.readouterr().out)
+    assert ev["episodes"] == 2 and ev["env_id"] == ENV and ev["env_kwargs"]["episode_seconds"] == 0.1
+    for key in ("mean_cost", "v_x", "abs_v_y", "heading_drift", "cost_of_transport", "success_rate",
+                "gait_frequency", "joint_amplitudes", "positive_power"):
+        assert key in ev and f"{key}_sd" in ev
+    # a checkpoint file can be evaluated directly too (only the newest two are kept)
+    ck = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert ck["num_timesteps"] == 512 and len(list((out / "checkpoints").glob("step_*.zip"))) == 2
+    assert main(["evaluate", "--policy", str(out / "checkpoints" / ck["model"]), "--episodes", "1",
+                 "--transient", "0.02", "--json"]) == 0
+
+
+def test_killed_run_leaves_a_readable_checkpoint_and_resumes(tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "swimenv.cli", "train", "--env", ENV, "--timesteps", "100000", "--seed", "1",
+           "--out", str(out), "--eval-freq", "100000", "--save-freq", "128", "--no-progress",
+           *_kv(SMOKE_ENV), *_kv(SMOKE_HYPER)]
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    latest = out / "checkpoints" / "latest.json"
+    t0 = time.time()
+    try:
+        while time.time() - t0 < 60:
+            if latest.exists() and json.loads(latest.read_text())["num_timesteps"] >= 384:
+                break
+            if proc.poll() is not None:
+                pytest.fail(f"training exited early: {proc.stderr.read().decode()[-500:]}")
+            time.sleep(0.05)
+        else:
+            pytest.fail("no checkpoint within 60 s")
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    ck = json.loads(latest.read_text())
+    from stable_baselines3 import PPO
+
+    PPO.load(out / "checkpoints" / ck["model"])  # complete and readable
+    steps = ck["num_timesteps"]
+    assert main(["train", "--env", ENV, "--timesteps", str(steps + 128), "--seed", "1", "--out", str(out),
+                 "--eval-freq", "100000", "--save-freq", "128", "--no-progress", "--resume",
+                 *_kv(SMOKE_ENV), *_kv(SMOKE_HYPER)]) == 0
+    res = json.loads((out / "result.json").read_text())
+    assert res["resumed"] and res["num_timesteps"] == steps + 128
+
+
+# ---------------------------------------------------------------------------- errors
+def test_missing_or_corrupt_policy_gives_one_line_error(tmp_path, capsys):
+    assert main(["evaluate", "--policy", str(tmp_path / "nope.zip"), "--env", ENV, "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "not found" in err and "\n" not in err and "Traceback" not in err
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes(b"this is not a model")
+    assert main(["evaluate", "--policy", str(bad), "--env", ENV, "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot load policy" in err and "\n" not in err
+    import zipfile
+
+    trunc = tmp_path / "trunc.zip"
+    with zipfile.ZipFile(trunc, "w") as zf:
+        zf.writestr("data", "{not json")
+    assert main(["evaluate", "--policy", str(trunc), "--env", ENV, "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot load policy" in err and "\n" not in err
+
+
+def test_cli_help_does_not_import_torch():
+    code = ("import sys; from swimenv.cli import build_parser; build_parser(); "
+            "print('torch' in sys.modules or 'stable_baselines3' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+# ---------------------------------------------------------------------------- residual
+class _ConstExpert:
+    def __init__(self, value):
+        self.value = value
+        self.starts = []
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self.starts.append(np.asarray(episode_start).copy())
+        return np.full((obs.shape[0], 17), self.value, dtype=np.float32), state
+
+
+def test_residual_wrapper_adds_a_bounded_correction():
+    from swimenv.rl.residual import ResidualVecEnv
+    from swimenv.rl.train import make_venv
+
+    base = make_venv(ENV, 2, 0, SMOKE_ENV)
+    ex = _ConstExpert(0.1)
+    venv = ResidualVecEnv(base, ex, scale=0.2)
+    obs = venv.reset()
+    assert obs.shape == (2, base.observation_space.shape[0] + 17)
+    assert np.allclose(obs[:, -17:], 0.1)
+    a = np.ones((2, 17), dtype=np.float32)
+    a[1] = -5.0  # clipped to -1
+    _, _, _, infos = venv.step(a)
+    assert np.allclose(infos[0]["residual_action"], 0.2) and np.allclose(infos[1]["residual_action"], -0.2)
+    assert np.allclose(infos[0]["expert_action"], 0.1)
+    assert ex.starts[0].all() and not ex.starts[1].any()
+    with pytest.raises(ValueError):
+        ResidualVecEnv(base, ex, scale=0.0)
