@@ -1,0 +1,577 @@
+"""How close does model-free RL (PPO) get to the globally optimal gait? (issue 5, item 4)
+
+Single file, CleanRL style: one :class:`Config`, every setting a command-line flag.
+
+    python experiments/rl_vs_expert.py --quick       # < 10 min on 2 cores (README / CI smoke)
+    python experiments/rl_vs_expert.py               # the full run (resumable; see below)
+    python experiments/rl_vs_expert.py --report-only # tables and plots from what is finished
+
+Cells (each over ``seeds``, against the expert and the speed-matched expert):
+
+* ``swimenv/Jellyfish-v0``, cost ``power``: the three PPO agents (``torque``, ``servo``,
+  ``residual``) on ``bilinear`` and ``nonlinear`` dynamics;
+* ``bending_rate`` and ``torque_rate`` on Jellyfish, and ``power`` on ``swimenv/Leech-v0``: the best
+  agent of the Jellyfish / power / nonlinear cell (highest success rate, then lowest mean cost;
+  ``--best-agent`` fixes it instead), nonlinear dynamics.
+
+Every training is ``swimenv.rl.train.train`` into ``runs/<env>/<cost>/<dynamics>/<mode>/seed<k>``
+followed by an evaluation (``evaluation.json``); experts are evaluated once per
+(env, cost, dynamics). At most ``parallel`` jobs run at once, each a subprocess with one thread.
+**Resumable cell by cell**: a cell with its ``evaluation.json`` is skipped, an interrupted
+training resumes from its last checkpoint (kill the script at any time and start it again).
+
+Outputs in ``out`` (``experiments/results``, or ``experiments/results/quick`` for ``--quick``):
+``rl_vs_expert.json`` / ``.csv`` / ``.md`` (the table), ``learning_curves.png`` (eval v_x and mean
+cost vs steps, the experts' levels as lines), ``gaits.png`` (amplitude and phase of the joint
+angles along the body, learned vs expert, like the paper's Fig. 3), ``speed_traces.png``
+(period-averaged v_x(t) of one evaluation episode).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+JELLY, LEECH = "swimenv/Jellyfish-v0", "swimenv/Leech-v0"
+AGENTS = ("torque", "servo", "residual")
+
+
+@dataclass
+class Config:
+    """All settings of the experiment (each is a ``--flag``)."""
+
+    quick: bool = False
+    """small budget, one seed: a < 10 min smoke run into out/quick"""
+    seeds: tuple[int, ...] = (0, 1, 2)
+    timesteps: int = 1_500_000
+    """env steps per training"""
+    eval_freq: int = 50_000
+    """learning-curve evaluation every N steps"""
+    eval_episodes_curve: int = 4
+    save_freq: int = 50_000
+    eval_episodes: int = 8
+    """final evaluation episodes per agent / expert (seeds 1000..)"""
+    n_envs: int = 0
+    """bodies per training batch (0: the baselines/ppo.yml entry's)"""
+    parallel: int = 2
+    """jobs at once (one thread each)"""
+    best_agent: str = "auto"
+    """agent for the bending_rate / torque_rate / Leech cells: auto | torque | servo | residual"""
+    out: str = str(HERE / "results")
+    runs: str = str(HERE / "runs")
+    report_only: bool = False
+    """only build the table and plots from finished cells"""
+    config: str = ""
+    """hyperparameter YAML (default baselines/ppo.yml)"""
+
+    def finalize(self) -> Config:
+        if self.quick:
+            self.seeds = (0,)
+            self.timesteps = min(self.timesteps, 60_000)
+            self.eval_freq = min(self.eval_freq, 20_000)
+            self.save_freq = min(self.save_freq, 20_000)
+            self.eval_episodes = min(self.eval_episodes, 4)
+            self.eval_episodes_curve = min(self.eval_episodes_curve, 2)
+            if self.out == str(HERE / "results"):
+                self.out = str(HERE / "results" / "quick")
+            if self.runs == str(HERE / "runs"):
+                self.runs = str(HERE / "runs" / "quick")
+        return self
+
+
+def parse_args(argv=None) -> Config:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for f in fields(Config):
+        name = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            p.add_argument(name, action="store_true")
+        elif "tuple" in str(f.type):
+            p.add_argument(name, type=int, nargs="+", default=list(f.default))
+        else:
+            typ = int if f.type in ("int", int) else str
+            p.add_argument(name, type=typ, default=f.default)
+    p.add_argument("--_job", default=None, help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a._job:
+        run_job(json.loads(a._job))
+        sys.exit(0)
+    cfg = Config(**{f.name: (tuple(getattr(a, f.name)) if "tuple" in str(f.type) else getattr(a, f.name))
+                    for f in fields(Config)})
+    return cfg.finalize()
+
+
+# ---------------------------------------------------------------------------- cells and jobs
+@dataclass(frozen=True)
+class Cell:
+    env_id: str
+    cost: str
+    dynamics: str
+    agent: str  # torque | servo | residual | expert | expert-matched
+
+    @property
+    def group(self) -> tuple[str, str, str]:
+        return (self.env_id, self.cost, self.dynamics)
+
+    def dir(self, runs: Path, seed: int | None = None) -> Path:
+        d = runs / self.env_id.split("/")[-1] / self.cost / self.dynamics / self.agent
+        return d / f"seed{seed}" if seed is not None else d
+
+
+def stage1() -> list[Cell]:
+    return [Cell(JELLY, "power", dyn, a) for dyn in ("bilinear", "nonlinear") for a in AGENTS]
+
+
+def stage2(best: str) -> list[Cell]:
+    return [Cell(JELLY, "bending_rate", "nonlinear", best), Cell(JELLY, "torque_rate", "nonlinear", best),
+            Cell(LEECH, "power", "nonlinear", best)]
+
+
+def expert_groups(cells: list[Cell]) -> list[tuple[str, str, str]]:
+    seen = []
+    for c in cells:
+        if c.group not in seen:
+            seen.append(c.group)
+    return seen
+
+
+def _trace_summary(tr: dict, dt: float, period: float, points: int = 400) -> dict:
+    """Period-averaged v_x(t) of one episode, downsampled (for the speed-trace plot)."""
+    v = np.asarray(tr["v_x"], dtype=float)
+    w = max(1, int(round(period / dt)))
+    if len(v) >= w:
+        c = np.cumsum(np.concatenate([[0.0], v]))
+        vbar = (c[w:] - c[:-w]) / w
+        t = (np.arange(len(vbar)) + w) * dt
+    else:
+        vbar, t = v, (np.arange(len(v)) + 1) * dt
+    idx = np.unique(np.linspace(0, len(vbar) - 1, min(points, len(vbar))).astype(int)) if len(vbar) else []
+    return {"t": [float(t[i]) for i in idx], "vbar_x": [float(vbar[i]) for i in idx]}
+
+
+def evaluate_to(path: Path, policy: str, env_id: str, env_overrides: dict, episodes: int) -> dict:
+    from swimenv.rl.evaluate import evaluate_policy_spec, write_json_atomic
+
+    res = evaluate_policy_spec(policy, env_id, episodes=episodes, seed=1000, env_overrides=env_overrides,
+                               return_traces=True)
+    traces = res.pop("traces")
+    period = 2 * math.pi / res["expert_reference"]["gait_omega"]
+    res["speed_trace"] = _trace_summary(traces[0], res["control_dt"], period)
+    write_json_atomic(path, res)
+    return res
+
+
+def run_job(job: dict) -> None:
+    """One subprocess: a training followed by its evaluation, or an expert evaluation."""
+    import torch
+
+    torch.set_num_threads(1)
+    kind = job["kind"]
+    if kind == "expert":
+        d = Path(job["dir"])
+        for pol in ("expert", "expert-matched"):
+            p = d / f"{pol}.json"
+            if not p.exists():
+                t0 = time.perf_counter()
+                evaluate_to(p, pol, job["env_id"], {"cost": job["cost"], "dynamics": job["dynamics"]},
+                            job["episodes"])
+                print(f"[{job['env_id']} {job['cost']} {job['dynamics']}] {pol} evaluated in "
+                      f"{time.perf_counter() - t0:.0f} s", flush=True)
+        return
+    from swimenv.rl.train import train
+
+    d = Path(job["dir"])
+    res = train(job["env_id"], mode=job["mode"], cost=job["cost"], dynamics=job["dynamics"],
+                timesteps=job["timesteps"], seed=job["seed"], out=d, resume=True,
+                n_envs=job["n_envs"] or None, config=job["config"] or None, eval_freq=job["eval_freq"],
+                save_freq=job["save_freq"], n_eval_episodes=job["eval_episodes_curve"], progress_bar=False)
+    print(f"[{job['env_id']} {job['cost']} {job['dynamics']} {job['mode']} seed {job['seed']}] trained "
+          f"{res.num_timesteps} steps in {res.total_seconds / 60:.1f} min ({res.steps_per_second:.0f} steps/s "
+          f"this session)", flush=True)
+    evaluate_to(d / "evaluation.json", str(d), None, {}, job["episodes"])
+
+
+def cell_done(cfg: Config, cell: Cell, seed: int) -> bool:
+    d = cell.dir(Path(cfg.runs), seed)
+    if not (d / "evaluation.json").exists() or not (d / "result.json").exists():
+        return False
+    res = json.loads((d / "result.json").read_text())
+    return res["num_timesteps"] >= cfg.timesteps
+
+
+def expert_done(cfg: Config, group) -> bool:
+    d = Cell(*group, "expert").dir(Path(cfg.runs)).parent
+    return all((d / f"{p}.json").exists() for p in ("expert", "expert-matched"))
+
+
+def train_job(cfg: Config, cell: Cell, seed: int) -> dict:
+    return {"kind": "train", "dir": str(cell.dir(Path(cfg.runs), seed)), "env_id": cell.env_id, "cost": cell.cost,
+            "dynamics": cell.dynamics, "mode": cell.agent, "seed": seed, "timesteps": cfg.timesteps,
+            "n_envs": cfg.n_envs, "config": cfg.config, "eval_freq": cfg.eval_freq, "save_freq": cfg.save_freq,
+            "eval_episodes_curve": cfg.eval_episodes_curve, "episodes": cfg.eval_episodes}
+
+
+def expert_job(cfg: Config, group) -> dict:
+    env_id, cost, dyn = group
+    return {"kind": "expert", "dir": str(Cell(*group, "expert").dir(Path(cfg.runs)).parent), "env_id": env_id,
+            "cost": cost, "dynamics": dyn, "episodes": cfg.eval_episodes}
+
+
+class Scheduler:
+    """Runs jobs as subprocesses, at most ``parallel`` at once."""
+
+    def __init__(self, parallel: int, log: Path) -> None:
+        self.parallel = max(1, parallel)
+        self.running: list[tuple[subprocess.Popen, dict, float]] = []
+        self.log = log
+        self.failed: list[dict] = []
+
+    def submit(self, job: dict) -> None:
+        while len(self.running) >= self.parallel:
+            self.poll()
+            time.sleep(0.5)
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        Path(job["dir"]).mkdir(parents=True, exist_ok=True)
+        logf = open(Path(job["dir"]) / "job.log", "a")
+        proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--_job", json.dumps(job)],
+                                cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=logf, text=True)
+        self.running.append((proc, job, time.time()))
+
+    def poll(self) -> None:
+        still = []
+        for proc, job, t0 in self.running:
+            if proc.poll() is None:
+                still.append((proc, job, t0))
+                continue
+            out = proc.stdout.read() if proc.stdout else ""
+            if out:
+                print(out.strip(), flush=True)
+            if proc.returncode != 0:
+                self.failed.append(job)
+                print(f"job failed (exit {proc.returncode}), see {Path(job['dir']) / 'job.log'}", flush=True)
+        self.running = still
+
+    def wait(self) -> None:
+        while self.running:
+            self.poll()
+            time.sleep(0.5)
+
+
+# ---------------------------------------------------------------------------- results
+def _load(p: Path):
+    try:
+        return json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def _ms(vals):
+    a = np.array([v for v in vals if v is not None and np.isfinite(v)], dtype=float)
+    if a.size == 0:
+        return None, None
+    return float(a.mean()), float(a.std())
+
+
+def gait_shape(ev: dict) -> dict:
+    """Wave along the body and symmetry of a joint-amplitude profile."""
+    amp = np.asarray(ev.get("joint_amplitudes") or [], dtype=float)
+    ph = np.asarray(ev.get("joint_phases") or [], dtype=float)
+    if amp.size < 2 or not np.all(np.isfinite(amp)):
+        return {"phase_lag_per_joint": None, "symmetry": None}
+    lag = float(np.polyfit(np.arange(ph.size), ph, 1)[0]) if np.all(np.isfinite(ph)) else None
+    sym = float(1 - np.linalg.norm(amp - amp[::-1]) / max(np.linalg.norm(amp), 1e-300))
+    return {"phase_lag_per_joint": lag, "symmetry": sym}
+
+
+def profile_similarity(a, b) -> float | None:
+    """Cosine similarity of two complex joint-angle profiles (1 = same shape up to a scale and phase)."""
+    if not a or not b:
+        return None
+    za = np.asarray(a["joint_amplitudes"]) * np.exp(1j * np.asarray(a["joint_phases"]))
+    zb = np.asarray(b["joint_amplitudes"]) * np.exp(1j * np.asarray(b["joint_phases"]))
+    if not (np.all(np.isfinite(za)) and np.all(np.isfinite(zb))):
+        return None
+    den = np.linalg.norm(za) * np.linalg.norm(zb)
+    return float(abs(np.vdot(za, zb)) / den) if den > 0 else None
+
+
+def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
+    runs = Path(cfg.runs)
+    rows = []
+    for group in expert_groups(cells):
+        env_id, cost, dyn = group
+        ed = Cell(*group, "expert").dir(runs).parent
+        experts = {p: _load(ed / f"{p}.json") for p in ("expert", "expert-matched")}
+        for p, ev in experts.items():
+            if ev is None:
+                continue
+            rows.append({"env": env_id, "cost": cost, "dynamics": dyn, "agent": p, "seeds": 0, "timesteps": 0,
+                         "train_minutes": 0.0, "steps_per_second": None, **_metrics(ev), **gait_shape(ev),
+                         "cost_ratio": 1.0 if p == "expert" else _ratio(ev, experts["expert"], "mean_cost"),
+                         "speed_ratio": 1.0 if p == "expert" else _ratio(ev, experts["expert"], "v_x"),
+                         "cost_ratio_matched": _ratio(ev, experts["expert-matched"], "mean_cost"),
+                         "speed_ratio_matched": _ratio(ev, experts["expert-matched"], "v_x"),
+                         "freq_ratio": _ratio(ev, experts["expert"], "gait_frequency"),
+                         "profile_similarity": profile_similarity(ev, experts["expert"]), "_evals": [ev]})
+        for c in cells:
+            if c.group != group:
+                continue
+            evs, results = [], []
+            for s in cfg.seeds:
+                d = c.dir(runs, s)
+                ev, res = _load(d / "evaluation.json"), _load(d / "result.json")
+                if ev is not None and res is not None:
+                    evs.append(ev)
+                    results.append(res)
+            if not evs:
+                continue
+            row = {"env": env_id, "cost": cost, "dynamics": dyn, "agent": f"ppo-{c.agent}", "seeds": len(evs),
+                   "timesteps": int(np.mean([r["num_timesteps"] for r in results])),
+                   "train_minutes": float(np.mean([r["total_seconds"] for r in results]) / 60),
+                   "steps_per_second": float(np.mean([r["num_timesteps"] / r["total_seconds"] for r in results]))}
+            for k in ("mean_cost", "v_x", "abs_v_y", "heading_drift", "cost_of_transport", "success_rate",
+                      "gait_frequency", "positive_power", "net_power", "diverged_rate"):
+                row[k], row[f"{k}_sd"] = _ms([e.get(k) for e in evs])  # sd over seeds
+            shapes = [gait_shape(e) for e in evs]
+            for k in ("phase_lag_per_joint", "symmetry"):
+                row[k] = _ms([s[k] for s in shapes])[0]
+            for name, ref in (("", experts["expert"]), ("_matched", experts["expert-matched"])):
+                row[f"cost_ratio{name}"] = _ms([_ratio(e, ref, "mean_cost") for e in evs])[0]
+                row[f"speed_ratio{name}"] = _ms([_ratio(e, ref, "v_x") for e in evs])[0]
+            row["freq_ratio"] = _ms([_ratio(e, experts["expert"], "gait_frequency") for e in evs])[0]
+            row["profile_similarity"] = _ms([profile_similarity(e, experts["expert"]) for e in evs])[0]
+            row["_evals"] = evs
+            rows.append(row)
+    return rows
+
+
+def _metrics(ev: dict) -> dict:
+    out = {}
+    for k in ("mean_cost", "v_x", "abs_v_y", "heading_drift", "cost_of_transport", "success_rate",
+              "gait_frequency", "positive_power", "net_power", "diverged_rate"):
+        out[k], out[f"{k}_sd"] = ev.get(k), ev.get(f"{k}_sd")  # sd over episodes
+    return out
+
+
+def _ratio(ev, ref, key):
+    if not ev or not ref or ev.get(key) is None or ref.get(key) in (None, 0):
+        return None
+    return float(ev[key] / ref[key])
+
+
+CSV_COLS = ("env", "cost", "dynamics", "agent", "seeds", "timesteps", "train_minutes", "steps_per_second",
+            "mean_cost", "mean_cost_sd", "v_x", "v_x_sd", "abs_v_y", "heading_drift", "cost_of_transport",
+            "success_rate", "gait_frequency", "positive_power", "net_power", "diverged_rate", "cost_ratio",
+            "speed_ratio", "cost_ratio_matched", "speed_ratio_matched", "freq_ratio", "profile_similarity",
+            "phase_lag_per_joint", "symmetry")
+
+
+def _fmt(v, spec=".3g"):
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "–"
+    return f"{v:{spec}}"
+
+
+def write_tables(cfg: Config, rows: list[dict]) -> None:
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    clean = [{k: v for k, v in r.items() if k != "_evals"} for r in rows]
+    from swimenv.rl.evaluate import write_json_atomic
+
+    write_json_atomic(out / "rl_vs_expert.json", {"config": asdict(cfg), "rows": clean,
+                                                  "generated": time.strftime("%Y-%m-%d %H:%M:%S")})
+    with open(out / "rl_vs_expert.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_COLS, extrasaction="ignore")
+        w.writeheader()
+        for r in clean:
+            w.writerow({k: ("" if r.get(k) is None else r[k]) for k in CSV_COLS})
+    unit = {"power": ("mW", 1e3), "bending_rate": ("rad²/s²", 1.0), "torque_rate": ("(µN·m)²/s²", 1e12)}
+    lines = [f"# PPO vs the optimal gait ({'quick' if cfg.quick else 'full'} run)", "",
+             f"Seeds {list(cfg.seeds)}, {cfg.timesteps:,} env steps per training, {cfg.eval_episodes} evaluation "
+             "episodes per policy; metrics after a 0.5 s start-up transient. Ratios are PPO / expert (the "
+             "paper's gait, tracked) and PPO / speed-matched expert; sd over seeds for PPO, over episodes for "
+             "the experts. `sim` = cosine similarity of the complex joint-angle profile to the expert's; "
+             "`lag` = phase lag per joint (rad, a travelling wave has a steady lag); `sym` = mirror symmetry "
+             "of the amplitude profile (1 = symmetric).", "",
+             "| env | cost | dynamics | agent | steps | min | mean cost | v_x (mm/s) | success | CoT | "
+             "cost/expert | v/expert | cost/matched | v/matched | ω (rad/s) | sim | lag | sym | P+ (mW) |",
+             "|" + "---|" * 19]
+    for r in clean:
+        u, s = unit.get(r["cost"], ("", 1.0))
+        mc = f"{_fmt(r['mean_cost'] and r['mean_cost'] * s)} ± {_fmt(r['mean_cost_sd'] and r['mean_cost_sd'] * s, '.2g')} {u}"
+        vx = f"{_fmt(r['v_x'] and 1e3 * r['v_x'], '.1f')} ± {_fmt(r['v_x_sd'] and 1e3 * r['v_x_sd'], '.1f')}"
+        lines.append(
+            f"| {r['env'].split('/')[-1]} | {r['cost']} | {r['dynamics']} | {r['agent']} | {r['timesteps']:,} | "
+            f"{_fmt(r['train_minutes'], '.1f')} | {mc} | {vx} | {_fmt(r['success_rate'], '.2f')} | "
+            f"{_fmt(r['cost_of_transport'])} | {_fmt(r['cost_ratio'], '.2f')} | {_fmt(r['speed_ratio'], '.2f')} | "
+            f"{_fmt(r['cost_ratio_matched'], '.2f')} | {_fmt(r['speed_ratio_matched'], '.2f')} | "
+            f"{_fmt(r['gait_frequency'], '.1f')} | {_fmt(r['profile_similarity'], '.2f')} | "
+            f"{_fmt(r['phase_lag_per_joint'], '.2f')} | {_fmt(r['symmetry'], '.2f')} | "
+            f"{_fmt(r['positive_power'] and 1e3 * r['positive_power'])} |")
+    tp = [r["steps_per_second"] for r in clean if r.get("steps_per_second")]
+    if tp:
+        lines += ["", f"Training throughput: {np.mean(tp):.0f} env steps/s per training on average "
+                      f"({cfg.parallel} trainings at once, one thread each, wall clock incl. evaluations)."]
+    (out / "rl_vs_expert.md").write_text("\n".join(lines) + "\n")
+
+
+def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out, runs = Path(cfg.out), Path(cfg.runs)
+    groups = expert_groups(cells)
+    colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5"}
+    # learning curves
+    fig, axes = plt.subplots(2, len(groups), figsize=(4.2 * len(groups), 6.5), squeeze=False)
+    for j, g in enumerate(groups):
+        ed = Cell(*g, "expert").dir(runs).parent
+        for i, (key, scale, lab) in enumerate((("v_x", 1e3, "eval v_x (mm/s)"), ("mean_cost", 1.0, "eval mean cost"))):
+            ax = axes[i, j]
+            for c in cells:
+                if c.group != g:
+                    continue
+                for s in cfg.seeds:
+                    p = c.dir(runs, s) / "eval.csv"
+                    if not p.exists():
+                        continue
+                    with open(p) as fh:
+                        rr = [r for r in csv.DictReader(fh) if r.get(key)]
+                    if rr:
+                        ax.plot([float(r["timesteps"]) for r in rr], [scale * float(r[key]) for r in rr],
+                                color=colors[c.agent], alpha=0.8, label=f"ppo-{c.agent}" if s == cfg.seeds[0] else None)
+            for p, ls in (("expert", "--"), ("expert-matched", ":")):
+                ev = _load(ed / f"{p}.json")
+                if ev and ev.get(key) is not None:
+                    ax.axhline(scale * ev[key], color=colors[p], ls=ls, label=p)
+            if key == "v_x":
+                ax.axhline(-100.0, color="r", lw=0.6, alpha=0.5, label="target")
+            ax.set_xlabel("env steps")
+            ax.set_ylabel(lab)
+            if key == "mean_cost":
+                ax.set_yscale("symlog", linthresh=1e-6 if g[1] == "power" else 1.0)
+            ax.set_title(f"{g[0].split('/')[-1]} {g[1]} {g[2]}", fontsize=9)
+            ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curves.png", dpi=110)
+    plt.close(fig)
+    # gaits: amplitude and phase along the body
+    fig, axes = plt.subplots(2, len(groups), figsize=(4.2 * len(groups), 6), squeeze=False)
+    for j, g in enumerate(groups):
+        for r in rows:
+            if (r["env"], r["cost"], r["dynamics"]) != g:
+                continue
+            agent = r["agent"].replace("ppo-", "")
+            ev = r["_evals"][0]
+            if not ev.get("joint_amplitudes"):
+                continue
+            x = np.arange(1, len(ev["joint_amplitudes"]) + 1)
+            axes[0, j].plot(x, ev["joint_amplitudes"], "o-", ms=3, color=colors.get(agent, "C3"), label=r["agent"])
+            axes[1, j].plot(x, ev["joint_phases"], "o-", ms=3, color=colors.get(agent, "C3"), label=r["agent"])
+        axes[0, j].set_title(f"{g[0].split('/')[-1]} {g[1]} {g[2]}", fontsize=9)
+        axes[0, j].set_ylabel("joint-angle amplitude (rad)")
+        axes[1, j].set_ylabel("phase (rad, rel. to largest)")
+        axes[1, j].set_xlabel("joint (head to tail)")
+        axes[0, j].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / "gaits.png", dpi=110)
+    plt.close(fig)
+    # speed traces
+    fig, axes = plt.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.4), squeeze=False)
+    for j, g in enumerate(groups):
+        ax = axes[0, j]
+        for r in rows:
+            if (r["env"], r["cost"], r["dynamics"]) != g:
+                continue
+            agent = r["agent"].replace("ppo-", "")
+            tr = r["_evals"][0].get("speed_trace")
+            if tr:
+                ax.plot(tr["t"], 1e3 * np.asarray(tr["vbar_x"]), color=colors.get(agent, "C3"), label=r["agent"],
+                        ls="--" if agent.startswith("expert") else "-")
+        ax.axhline(-100.0, color="r", lw=0.6, alpha=0.5)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("period-averaged v_x (mm/s)")
+        ax.set_title(f"{g[0].split('/')[-1]} {g[1]} {g[2]}", fontsize=9)
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / "speed_traces.png", dpi=110)
+    plt.close(fig)
+
+
+def choose_best(cfg: Config) -> str | None:
+    """The best agent of Jellyfish / power / nonlinear (None until all its seeds are done)."""
+    if cfg.best_agent != "auto":
+        return cfg.best_agent
+    runs = Path(cfg.runs)
+    scores = {}
+    for a in AGENTS:
+        c = Cell(JELLY, "power", "nonlinear", a)
+        if not all(cell_done(cfg, c, s) for s in cfg.seeds):
+            return None
+        evs = [_load(c.dir(runs, s) / "evaluation.json") for s in cfg.seeds]
+        succ = np.mean([e.get("success_rate") or 0.0 for e in evs])
+        speed_err = np.mean([abs((e.get("v_x") or 0.0) / e.get("target_speed", -0.1) - 1) for e in evs])
+        cost = np.mean([e.get("mean_cost") if e.get("mean_cost") is not None else np.inf for e in evs])
+        scores[a] = (-succ, round(speed_err, 2), cost)
+    return min(scores, key=scores.get)
+
+
+def main(argv=None) -> int:
+    cfg = parse_args(argv)
+    runs, out = Path(cfg.runs), Path(cfg.out)
+    runs.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    s1 = stage1()
+    if not cfg.report_only:
+        sched = Scheduler(cfg.parallel, runs / "scheduler.log")
+        for g in expert_groups(s1 + stage2("servo")):
+            if not expert_done(cfg, g):
+                sched.submit(expert_job(cfg, g))
+        for c in s1:
+            for s in cfg.seeds:
+                if not cell_done(cfg, c, s):
+                    sched.submit(train_job(cfg, c, s))
+        # stage 2 needs the best agent of the Jellyfish/power/nonlinear cells
+        best = choose_best(cfg)
+        while best is None:
+            sched.poll()
+            if not sched.running:
+                best = choose_best(cfg) or "servo"
+                break
+            time.sleep(1.0)
+            best = choose_best(cfg)
+        print(f"best agent for the other costs / Leech: ppo-{best}", flush=True)
+        for c in stage2(best):
+            for s in cfg.seeds:
+                if not cell_done(cfg, c, s):
+                    sched.submit(train_job(cfg, c, s))
+        sched.wait()
+        if sched.failed:
+            print(f"{len(sched.failed)} job(s) failed; rerun to retry them", flush=True)
+    best = choose_best(cfg) or "servo"
+    cells = s1 + stage2(best)
+    rows = collect(cfg, cells)
+    write_tables(cfg, rows)
+    plot(cfg, cells, rows)
+    print((out / "rl_vs_expert.md").read_text())
+    print(f"done in {(time.time() - t0) / 60:.1f} min; outputs in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
