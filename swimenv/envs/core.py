@@ -24,11 +24,15 @@ from swimenv.model.chain import Chain
 from swimenv.model.posture import make_posture
 
 __all__ = ["SwimmerConfig", "SwimmerModel", "SwimmerCore", "build_model", "DEFAULT_CONTROL_DT",
-           "DEFAULT_SUBSTEPS", "OBS_NAMES"]
+           "MAX_RK4_STEP", "OBS_NAMES"]
 
-# Defaults per action mode, chosen from benchmarks/control_period_study.py (README, docs).
+# Defaults per action mode, chosen from benchmarks/control_period_study.py (README): a torque held
+# over 1 ms with the expert's feedback refreshed every period holds the optimal gait (2 ms wobbles or
+# diverges, 5 ms diverges); the servo holds it at 5 ms. RK4 steps of 1 ms are indistinguishable from
+# 0.125 ms for the expert (tracking error, speed and power to 4 digits), so the default substeps keep
+# the RK4 step at <= MAX_RK4_STEP.
 DEFAULT_CONTROL_DT = {"torque": 1e-3, "servo": 5e-3}  # s
-DEFAULT_SUBSTEPS = {"torque": 2, "servo": 10}  # RK4 steps per control period (0.5 ms each)
+MAX_RK4_STEP = 1e-3  # s
 
 ACTION_MODES = ("torque", "servo")
 DYNAMICS = ("nonlinear", "bilinear")
@@ -90,8 +94,8 @@ class SwimmerConfig:
             raise ValueError(f"control_dt must be a finite period > 0 s, got {self.control_dt!r}")
         s("control_dt", dt)
         if self.substeps is None:
-            # keep the default RK4 step of 0.5 ms (the study's choice) at any control period
-            s("substeps", max(1, int(round(dt / 5e-4))))
+            # RK4 steps of at most MAX_RK4_STEP (the study's choice) at any control period
+            s("substeps", max(1, int(math.ceil(dt / MAX_RK4_STEP - 1e-9))))
         sub = self.substeps
         if isinstance(sub, bool) or not isinstance(sub, (int, np.integer)) or sub < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {sub!r}")
@@ -216,9 +220,18 @@ def build_model(cfg: SwimmerConfig) -> SwimmerModel:
     ff_peak = np.full(l, np.nan)
     servo_range = np.full(l, np.nan)
     if need_gait:
-        from swimenv.gait import solve_gait
+        try:
+            from swimenv.gait import solve_gait
+        except ImportError:  # package __init__ not exporting it (yet)
+            from swimenv.gait.solver import solve_gait
 
-        gait = solve_gait(posture, cfg.cost, amplitude_bound=10.0)
+        try:
+            gait = solve_gait(posture, cfg.cost, amplitude_bound=10.0)
+        except (ValueError, ArithmeticError) as exc:  # GaitError and friends are ValueErrors
+            raise ValueError(
+                f"no optimal gait for cost {cfg.cost!r} on this body ({exc}); the env needs the optimal mean "
+                "cost to scale the reward: pass c_ref=..., gait_omega=... and torque_limit=... explicitly"
+            ) from exc
     c_ref = cfg.c_ref if cfg.c_ref is not None else float(gait.mean_cost)
     if not (math.isfinite(c_ref) and c_ref > 0):
         raise ValueError(f"the optimal mean cost c_ref must be > 0 to scale the reward, got {c_ref}")

@@ -54,8 +54,13 @@ class SwimmerEnv(gym.Env[np.ndarray, np.ndarray]):
     * ``swimenv/Leech-v0``: the straight chain, undulatory swimming, target v_x = -0.1 m/s.
 
     The body is open-loop unstable about the nominal posture (real eigenvalues up to ~+110 1/s
-    for the U posture), so holding a gait needs feedback faster than ~10 ms: the default torque
-    control period is 1 ms (see "Arguments" and ``benchmarks/control_period_study.py``).
+    for the U posture), so holding a gait needs fast feedback. ``benchmarks/control_period_study.py``
+    drives the nonlinear env with the tracking expert through this interface: a torque held over
+    0.5 or 1 ms holds the power gait (tracking error ~1e-4 rad, -69.6 mm/s, 0.66 mW), 2 ms diverged
+    after 52 ms (the Leech wobbled at 2 ms and diverged at 5 ms), 5 ms after 20 ms; in servo mode 2,
+    5 and 10 ms all held it. Defaults: torque 1 ms, servo 5 ms, both with 1 ms RK4 steps (as
+    accurate as 0.125 ms for the expert: speed and power agree to 4 digits). Raising ``servo_kp``
+    well above 1e-4 N m/rad needs more ``substeps`` (the PD runs inside the integrator).
 
     ## Action Space
 
@@ -155,7 +160,7 @@ class SwimmerEnv(gym.Env[np.ndarray, np.ndarray]):
     | `actuated`        | str / list    | `"all"`       | actuated joints: "all", "odd", "even", "1,5,9" (1-based) or 0-based indices |
     | `action_mode`     | str           | `"torque"`    | `"torque"` or `"servo"` (see Action Space) |
     | `control_dt`      | float         | 1e-3 / 5e-3   | control period (s), default 1 ms for torque, 5 ms for servo |
-    | `substeps`        | int           | dt / 0.5 ms   | RK4 steps per control period |
+    | `substeps`        | int           | ceil(dt/1 ms) | RK4 steps per control period (1 for torque, 5 for servo) |
     | `episode_seconds` | float         | `2.0`         | time limit (s) |
     | `torque_margin`   | float         | `3.0`         | torque limit / expert's peak torque |
     | `torque_limit`    | float / list  | `None`        | explicit per-joint limits (N m), overriding the margin |
