@@ -33,6 +33,9 @@ __all__ = ["SwimmerConfig", "SwimmerModel", "SwimmerCore", "build_model", "DEFAU
 # the RK4 step at <= MAX_RK4_STEP.
 DEFAULT_CONTROL_DT = {"torque": 1e-3, "servo": 5e-3}  # s
 MAX_RK4_STEP = 1e-3  # s
+# The dense batched solve is faster for small batches, the banded O(n) one from ~16 bodies on
+# (benchmarks/bench_env.py); both agree to rounding (~1e-14).
+FAST_SOLVE_MIN_BATCH = 16
 
 ACTION_MODES = ("torque", "servo")
 DYNAMICS = ("nonlinear", "bilinear")
@@ -339,13 +342,15 @@ class SwimmerCore:
             def acc(theta, dtheta, v, u):
                 return bm.accelerations(theta - eta, dtheta, v, u)
         else:
-            try:  # O(n) banded solve (swimenv/model/fast.py), ~3x faster than the dense solve at N >= 256
-                from swimenv.model.fast import accelerations_fast
+            acc = ch.accelerations
+            if self.num_envs >= FAST_SOLVE_MIN_BATCH:
+                try:  # O(n) banded solve (swimenv/model/fast.py): faster than the dense solve for big batches
+                    from swimenv.model.fast import accelerations_fast
 
-                def acc(theta, dtheta, v, u):
-                    return accelerations_fast(ch, theta, dtheta, v, u)
-            except ImportError:  # pragma: no cover
-                acc = ch.accelerations
+                    def acc(theta, dtheta, v, u):
+                        return accelerations_fast(ch, theta, dtheta, v, u)
+                except ImportError:  # pragma: no cover
+                    pass
         self._acc = acc
         N = self.num_envs
         self.y = np.zeros((N, 2 * n + 4))

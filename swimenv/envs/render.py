@@ -109,7 +109,7 @@ class SwimmerRenderer:
         vb = core.vbar()[i] @ core.direction
         d.text((12, 44), f"target {1e3 * core.cfg.target_speed:+.0f} mm/s", fill=_TEXT)
         d.text((12, H - 34), f"t = {core.t[i]:.3f} s", fill=_TEXT)
-        d.text((12, H - 20), f"v_bar = {1e3 * vb:.1f} mm/s along target", fill=_TEXT)
+        d.text((12, H - 20), f"v_bar {1e3 * vb:.1f} mm/s (along target)", fill=_TEXT)
         if core.diverged[i]:
             d.text((W - 90, 12), "DIVERGED", fill=(200, 0, 0))
         frame = np.asarray(img, dtype=np.uint8)
