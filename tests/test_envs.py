@@ -333,3 +333,17 @@ def test_sb3_dummy_vec_env_vecnormalize_monitor():
     assert any("episode" in i for i in infos) or done.any() or True
     ep = [i["episode"] for i in infos if "episode" in i]
     assert ep == [] or ep[0]["l"] == 10
+
+
+def test_render_command_writes_gif(tmp_path):
+    from PIL import Image
+
+    from swimenv.cli import main
+
+    out = tmp_path / "ep.gif"
+    assert main(["render", "--env", L, "--policy", "zero", "--out", str(out), "--seconds", "0.02",
+                 "--fps", "25", "--slowdown", "10"]) == 0
+    im = Image.open(out)
+    assert im.n_frames >= 5 and im.size == (480, 360)
+    assert main(["render", "--policy", "random", "--out", str(tmp_path / "r.gif"), "--seconds", "0.01"]) == 0
+    assert main(["render", "--out", str(out), "--seconds", "-1"]) == 2
