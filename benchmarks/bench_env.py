@@ -101,8 +101,9 @@ def bench_solve(seconds) -> list[dict]:
             dth = rng.standard_normal((N, n))
             v = np.tile(p.velocity, (N, 1))
             u = np.zeros((N, n - 1))
-            dense, _ = time_loop(lambda: ch.accelerations(th, dth, v, u), seconds / 4)
-            fast, _ = time_loop(lambda: accelerations_fast(ch, th, dth, v, u), seconds / 4)
+            args = (th, dth, v, u)
+            dense, _ = time_loop(lambda a=args, c=ch: c.accelerations(*a), seconds / 4)
+            fast, _ = time_loop(lambda a=args, c=ch: accelerations_fast(c, *a), seconds / 4)
             rows.append({"n": n, "N": N, "dense_us_per_body": 1e6 * dense / N, "fast_us_per_body": 1e6 * fast / N})
     return rows
 

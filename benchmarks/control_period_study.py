@@ -139,7 +139,8 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     settings = []
     for dt in (0.5e-3, 1e-3, 2e-3, 5e-3):
-        settings.append(dict(action_mode="torque", control_dt=dt, substeps=max(1, int(round(dt / 5e-4))) * (2 if dt < 1e-3 else 1)))
+        sub = max(1, int(round(dt / 5e-4))) * (2 if dt < 1e-3 else 1)  # 0.5 ms RK4 steps (0.25 ms at 0.5 ms)
+        settings.append(dict(action_mode="torque", control_dt=dt, substeps=sub))
     if not a.quick:
         for sub in (1, 4, 8):
             settings.append(dict(action_mode="torque", control_dt=1e-3, substeps=sub))

@@ -219,9 +219,9 @@ def build_model(cfg: SwimmerConfig) -> SwimmerModel:
         bilinear = bilinearize(posture)
     need_gait = cfg.c_ref is None or cfg.gait_omega is None or cfg.torque_limit is None
     gait = None
-    l = len(cfg.actuated)
-    ff_peak = np.full(l, np.nan)
-    servo_range = np.full(l, np.nan)
+    n_act = len(cfg.actuated)
+    ff_peak = np.full(n_act, np.nan)
+    servo_range = np.full(n_act, np.nan)
     if need_gait:
         try:
             from swimenv.gait import solve_gait
@@ -253,7 +253,7 @@ def build_model(cfg: SwimmerConfig) -> SwimmerModel:
         limits = cfg.torque_margin * np.maximum(ff_peak, 0.05 * ff_peak.max())
     if np.any(~np.isfinite(servo_range)):
         # no gait available (explicit c_ref / omega / limits): a set-point range of 1 rad
-        servo_range = np.ones(l)
+        servo_range = np.ones(n_act)
     for a in (limits, servo_range, ff_peak):
         a.flags.writeable = False
     model = SwimmerModel(posture, chain, bilinear, gait, c_ref, omega, 2 * math.pi / omega, limits,

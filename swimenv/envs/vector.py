@@ -57,8 +57,7 @@ class SwimmerVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.config = SwimmerConfig.from_kwargs(**kwargs)
         self.core = SwimmerCore(self.config, self.num_envs)
-        l = self.core.l
-        self.single_action_space = spaces.Box(-1.0, 1.0, (l,), dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self.core.l,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         hi = self.core.obs_high
         self.single_observation_space = spaces.Box(-hi, hi, dtype=np.float32)
@@ -204,7 +203,8 @@ class SwimmerVectorEnv(VectorEnv):
     # ----------------------------------------------------------------- render / close
     def render(self):
         if self.render_mode is None:
-            logger.warn('You are calling render method without specifying any render mode; pass render_mode="rgb_array".')
+            logger.warn('You are calling render method without specifying any render mode; '
+                        'pass render_mode="rgb_array".')
             return None
         if self._renderer is None:
             self._renderer = SwimmerRenderer(self.core)
