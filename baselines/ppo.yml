@@ -61,7 +61,7 @@ swimenv/Jellyfish-v0:residual: &residual
   vec_env_wrapper:
     - swimenv.rl.residual.ResidualVecEnv:
         scale: 0.2
-        expert: matched
+        expert: auto   # speed-matched expert on nonlinear dynamics, the paper's gait on bilinear
 
 swimenv/Leech-v0:
   <<: *torque

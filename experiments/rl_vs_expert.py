@@ -182,14 +182,23 @@ def run_job(job: dict) -> None:
     kind = job["kind"]
     if kind == "expert":
         d = Path(job["dir"])
+        failed = False
         for pol in ("expert", "expert-matched"):
             p = d / f"{pol}.json"
             if not p.exists():
                 t0 = time.perf_counter()
-                evaluate_to(p, pol, job["env_id"], {"cost": job["cost"], "dynamics": job["dynamics"]},
-                            job["episodes"])
+                try:
+                    evaluate_to(p, pol, job["env_id"], {"cost": job["cost"], "dynamics": job["dynamics"]},
+                                job["episodes"])
+                except Exception as exc:  # noqa: BLE001 - report, keep the other expert, retry on rerun
+                    failed = True
+                    print(f"[{job['env_id']} {job['cost']} {job['dynamics']}] {pol} failed: "
+                          f"{type(exc).__name__}: {exc}", flush=True)
+                    continue
                 print(f"[{job['env_id']} {job['cost']} {job['dynamics']}] {pol} evaluated in "
                       f"{time.perf_counter() - t0:.0f} s", flush=True)
+        if failed:
+            sys.exit(1)
         return
     from swimenv.rl.train import train
 

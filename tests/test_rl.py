@@ -27,7 +27,7 @@ from swimenv.rl.evaluate import episode_metrics, gait_spectrum, summarize  # noq
 ENV = "swimenv/Jellyfish-v0"
 REPO = Path(__file__).resolve().parents[1]
 # tiny episodes and rollouts; everything else is the real env and the real baselines/ppo.yml entry
-SMOKE_ENV = {"episode_seconds": 0.1, "c_ref": 1e-3, "gait_omega": 40.0, "torque_limit": 1.5e-4}  # TEMP
+SMOKE_ENV = {"episode_seconds": 0.1}
 SMOKE_HYPER = {"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1}
 
 
@@ -242,3 +242,21 @@ def test_residual_wrapper_adds_a_bounded_correction():
     assert ex.starts[0].all() and not ex.starts[1].any()
     with pytest.raises(ValueError):
         ResidualVecEnv(base, ex, scale=0.0)
+
+
+def test_residual_agent_trains_on_the_expert_and_evaluates(tmp_path, capsys):
+    out = tmp_path / "res"
+    assert main(["train", "--env", ENV, "--mode", "residual", "--dynamics", "bilinear", "--timesteps", "128",
+                 "--out", str(out), "--eval-freq", "128", "--eval-episodes", "1", "--no-progress",
+                 *_kv(SMOKE_ENV), *_kv(SMOKE_HYPER)]) == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["mode"] == "residual" and run["env_kwargs"]["action_mode"] == "torque"
+    capsys.readouterr()
+    assert main(["evaluate", "--policy", str(out), "--episodes", "2", "--transient", "0.02", "--json"]) == 0
+    ev = json.loads(capsys.readouterr().out)
+    assert ev["mode"] == "residual" and ev["diverged_rate"] == 0.0
+    # a fresh residual agent acts almost like the expert (PPO's initial mean is ~0)
+    assert main(["evaluate", "--policy", "expert", "--env", ENV, "--dynamics", "bilinear", "--episodes", "2",
+                 "--transient", "0.02", "--json", *_kv(SMOKE_ENV)]) == 0
+    ex = json.loads(capsys.readouterr().out)
+    assert ev["v_x"] == pytest.approx(ex["v_x"], rel=0.05)

@@ -28,9 +28,22 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 __all__ = ["ResidualVecEnv", "make_expert_for"]
 
 
-def make_expert_for(env, matched: bool = True):
-    """The expert for ``env`` (a Gymnasium env or native vector env); ``matched`` = speed-matched."""
-    from swimenv.expert import ExpertPolicy
+def make_expert_for(env, matched: bool | str = "auto"):
+    """The expert for ``env`` (a swimenv env, native vector env or SB3-adapted VecEnv).
+
+    :param matched: True = speed-matched, False = the paper's gait, ``"auto"`` = speed-matched on
+        the nonlinear body and the paper's gait on the bilinear one (where it is optimal and
+        already reaches the target speed).
+    """
+    from swimenv.expert import ExpertPolicy, _core_of
+
+    if matched == "auto":
+        try:
+            dyn = _core_of(env).cfg.dynamics
+        except TypeError:
+            envs = getattr(env, "envs", None)
+            dyn = _core_of(envs[0]).cfg.dynamics if envs else "nonlinear"
+        matched = dyn != "bilinear"
 
     try:
         return ExpertPolicy.from_env(env, matched=matched)
@@ -46,17 +59,18 @@ class ResidualVecEnv(VecEnvWrapper):
 
     :param venv: the SB3 VecEnv of the swimmer (raw observations, Box action space in [-1, 1]).
     :param expert: the base policy (``predict(obs, state, episode_start, deterministic=True)``), or
-        ``"matched"`` / ``"plain"``: the speed-matched / paper's expert built for ``venv``'s env (the
-        form used by ``vec_env_wrapper`` entries of ``baselines/*.yml``, also by rl-zoo).
+        ``"matched"`` / ``"plain"`` / ``"auto"``: the speed-matched / paper's expert built for
+        ``venv``'s env, ``auto`` = matched on nonlinear and plain on bilinear dynamics (the form used
+        by ``vec_env_wrapper`` entries of ``baselines/*.yml``, also by rl-zoo).
     :param scale: bound of the correction as a fraction of the action range, in (0, 2].
     :param include_expert_action: append the expert's action to the observation.
     """
 
-    def __init__(self, venv: VecEnv, expert="matched", scale: float = 0.2, include_expert_action: bool = True) -> None:
+    def __init__(self, venv: VecEnv, expert="auto", scale: float = 0.2, include_expert_action: bool = True) -> None:
         if isinstance(expert, str):
-            if expert not in ("matched", "plain"):
-                raise ValueError(f"residual expert must be 'matched' or 'plain', got {expert!r}")
-            expert = make_expert_for(venv, matched=(expert == "matched"))
+            if expert not in ("matched", "plain", "auto"):
+                raise ValueError(f"residual expert must be 'matched', 'plain' or 'auto', got {expert!r}")
+            expert = make_expert_for(venv, matched={"matched": True, "plain": False, "auto": "auto"}[expert])
         if not (np.isfinite(scale) and 0 < scale <= 2):
             raise ValueError(f"residual scale must be in (0, 2], got {scale!r}")
         act = venv.action_space
