@@ -29,6 +29,7 @@ Conventions (DESIGN.md section 2): z* Pi z = 2 x time average, so mean_cost = z*
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -48,15 +49,15 @@ from swimenv.gait.lemma import (
 )
 
 __all__ = [
-    "GaitSolution",
-    "GaitProblem",
-    "solve_gait",
-    "mirror_map",
-    "phasor_constraint_residual",
-    "pareto_curve",
-    "clear_cache",
-    "DEFAULT_OMEGA_RANGE",
     "DEFAULT_GRID_POINTS",
+    "DEFAULT_OMEGA_RANGE",
+    "GaitProblem",
+    "GaitSolution",
+    "clear_cache",
+    "mirror_map",
+    "pareto_curve",
+    "phasor_constraint_residual",
+    "solve_gait",
 ]
 
 DEFAULT_OMEGA_RANGE = (0.05, 2000.0)  # rad/s, swept on a log grid
@@ -294,7 +295,7 @@ class _Grid:
             self._mu_amp = np.linalg.eigvalsh(self.Z)[:, -1]
         return self._mu_amp
 
-    def merged(self, other: "_Grid") -> tuple["_Grid", np.ndarray]:
+    def merged(self, other: _Grid) -> tuple[_Grid, np.ndarray]:
         """The union of two grids (sorted by omega, duplicates dropped) and the index map into
         the concatenation [self, other]."""
         g = object.__new__(_Grid)
@@ -781,6 +782,14 @@ def clear_cache() -> None:
     _BILINEAR_CACHE.clear()
 
 
+def _model_key(bm) -> tuple:
+    """Cache key of a bilinear model: its body, posture, speed and a digest of its coefficients."""
+    h = hashlib.sha1()
+    for a in (bm.J, bm.D, bm.K, bm.Lam, bm.C0, bm.C1, bm.C2, bm.E0):
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    return (bm.chain.body.cache_key(), bm.eta.tobytes(), bm.v_o.tobytes(), h.hexdigest())
+
+
 def _as_bilinear(model):
     from swimenv.model.bilinear import BilinearModel, bilinearize
     from swimenv.model.posture import NominalPosture
@@ -830,7 +839,7 @@ def solve_gait(model, cost: str | Cost, *, amplitude_bound: float | None = 10.0,
         if not (np.isfinite(amplitude_bound) and amplitude_bound > 0):
             raise ValueError(f"amplitude_bound must be a number > 0 (rad^2) or None, got {amplitude_bound!r}")
     bm = _as_bilinear(model)
-    key = (bm.chain.body.cache_key(), bm.eta.tobytes(), bm.v_o.tobytes(), cost.name, amplitude_bound,
+    key = (_model_key(bm), cost.name, amplitude_bound,
            bool(symmetric), tuple(float(x) for x in omega_range), int(grid_points), omega_rtol, amplitude_rtol,
            bool(verify))
     if use_cache and key in _CACHE:
