@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from swimenv.expert_core import GaitReference, feedforward_torque, speed_matched_scale
+from swimenv.expert_core import GaitReference, SpeedUnreachableError, feedforward_torque, speed_matched_scale
 
-__all__ = ["ExpertPolicy", "GaitReference", "DEFAULT_KP", "DEFAULT_KD"]
+__all__ = ["ExpertPolicy", "GaitReference", "SpeedUnreachableError", "DEFAULT_KP", "DEFAULT_KD"]
 
 DEFAULT_KP = 3e-5  # N m / rad
 DEFAULT_KD = 9e-8  # N m s / rad
@@ -64,10 +64,14 @@ class ExpertPolicy:
     :param kd: joint PD damping (N m s/rad).
     :param ramp_periods: start-up ramp of the gait amplitude, in periods.
     :param scale: explicit amplitude scale (overrides ``matched``).
+    :param best_effort: with ``matched=True``, when no scale reaches the target speed (for the
+        U posture's power and torque-rate gaits the nonlinear body peaks near -87 mm/s), use the
+        fastest scale instead of raising :class:`SpeedUnreachableError`; ``reached_target`` then
+        is False.
     """
 
     def __init__(self, core, *, matched: bool = False, kp: float = DEFAULT_KP, kd: float = DEFAULT_KD,
-                 ramp_periods: float = 1.0, scale: float | None = None) -> None:
+                 ramp_periods: float = 1.0, scale: float | None = None, best_effort: bool = False) -> None:
         for name, val in (("kp", kp), ("kd", kd), ("ramp_periods", ramp_periods)):
             if not (np.isfinite(val) and val >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
@@ -82,11 +86,18 @@ class ExpertPolicy:
         self.kp, self.kd = float(kp), float(kd)
         self.matched = bool(matched)
         gait = m.gait
+        self.reached_target = None
         if scale is None:
             scale = 1.0
             if matched:
-                scale = speed_matched_scale(self.chain, m.posture.eta, gait.theta_phasor, gait.omega,
-                                            self.cfg.target_speed)
+                try:
+                    scale = speed_matched_scale(self.chain, m.posture.eta, gait.theta_phasor, gait.omega,
+                                                self.cfg.target_speed)
+                    self.reached_target = True
+                except SpeedUnreachableError as exc:
+                    if not best_effort:
+                        raise
+                    scale, self.reached_target = exc.best_scale, False
         self.scale = float(scale)
         self.ref = GaitReference(m.posture.eta.copy(), np.asarray(gait.theta_phasor, dtype=complex),
                                  float(gait.omega), self.scale, float(ramp_periods))

@@ -22,7 +22,7 @@ from swimenv.model.bilinear import BilinearModel
 from swimenv.model.chain import Chain
 from swimenv.model.integrate import enforced_gait
 
-__all__ = ["GaitReference", "feedforward_torque", "speed_matched_scale"]
+__all__ = ["GaitReference", "feedforward_torque", "speed_matched_scale", "enforced_speed", "SpeedUnreachableError"]
 
 
 def _smootherstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -85,28 +85,52 @@ def feedforward_torque(model: Chain | BilinearModel, ref: GaitReference, t, v) -
     return u
 
 
+class SpeedUnreachableError(ValueError):
+    """No amplitude scale of the gait makes the nonlinear body reach the target speed."""
+
+    def __init__(self, message: str, best_scale: float, best_speed: float) -> None:
+        super().__init__(message)
+        self.best_scale = best_scale
+        self.best_speed = best_speed
+
+
+def enforced_speed(chain: Chain, eta, theta_hat, omega: float, scale: float) -> float:
+    """Mean v_x (m/s) of the enforced gait ``scale * theta_hat`` on the nonlinear body (eq. 1)."""
+    res = enforced_gait(chain, np.asarray(eta, dtype=float), scale * np.asarray(theta_hat, dtype=complex), omega,
+                        periods=1, steps_per_period=600)
+    return float(res.periodic_mean_velocity[0])
+
+
 def speed_matched_scale(chain: Chain, eta, theta_hat, omega: float, target_speed: float, *,
-                        bracket: tuple[float, float] = (0.05, 4.0), xtol: float = 1e-6) -> float:
+                        max_scale: float = 4.0, xtol: float = 1e-6) -> float:
     """Amplitude scale a such that the enforced gait a * theta_hat swims at ``target_speed`` (eq. 1).
 
-    The mean velocity of the enforced gait on the nonlinear body is found by
-    :func:`~swimenv.model.integrate.enforced_gait` (periodic steady state); the scale is
-    root-found with Brent's method inside ``bracket``.
+    The speed of the enforced gait on the nonlinear body is not monotonic in the amplitude: it
+    grows like a^2 for small a, peaks, and falls again (large strokes fold the arms back). We
+    locate the peak of the speed towards the target on a grid of scales in (0, ``max_scale``],
+    then root-find (Brent) on the rising branch below the peak, so the smallest scale that
+    reaches the target is returned.
 
-    :raises ValueError: when no scale in the bracket reaches the target speed.
+    :raises SpeedUnreachableError: when even the fastest scale does not reach the target; the
+        exception carries ``best_scale`` and ``best_speed``.
     """
-    eta = np.asarray(eta, dtype=float)
-    theta_hat = np.asarray(theta_hat, dtype=complex)
+    if not (np.isfinite(target_speed) and target_speed != 0):
+        raise ValueError(f"target_speed must be a finite non-zero speed in m/s, got {target_speed!r}")
+    sign = np.sign(target_speed)
 
-    def speed_error(a: float) -> float:
-        res = enforced_gait(chain, eta, a * theta_hat, omega, periods=1, steps_per_period=600)
-        return float(res.periodic_mean_velocity[0] - target_speed)
+    def along(a: float) -> float:  # speed in the target direction
+        return sign * enforced_speed(chain, eta, theta_hat, omega, a)
 
-    lo, hi = bracket
-    f_lo, f_hi = speed_error(lo), speed_error(hi)
-    if np.sign(f_lo) == np.sign(f_hi):
-        raise ValueError(
-            f"no amplitude scale in [{lo}, {hi}] reaches target_speed = {target_speed} m/s "
-            f"(enforced-gait speeds {f_lo + target_speed:.4g} .. {f_hi + target_speed:.4g} m/s)"
-        )
-    return float(brentq(speed_error, lo, hi, xtol=xtol))
+    grid = np.linspace(0.0, max_scale, 25)[1:]
+    speeds = np.array([along(a) for a in grid])
+    k = int(np.argmax(speeds))
+    best_scale, best_speed = float(grid[k]), float(sign * speeds[k])
+    goal = abs(target_speed)
+    if speeds[k] < goal:
+        raise SpeedUnreachableError(
+            f"no amplitude scale in (0, {max_scale}] of this gait reaches target_speed = {target_speed} m/s on the "
+            f"nonlinear body: the fastest is {best_speed:.4g} m/s at scale {best_scale:.3g}",
+            best_scale, best_speed)
+    j = int(np.argmax(speeds >= goal))  # first grid scale at or past the target
+    lo = 0.0 if j == 0 else float(grid[j - 1])
+    return float(brentq(lambda a: along(a) - goal, lo, float(grid[j]), xtol=xtol))
