@@ -64,6 +64,8 @@ class ExpertPolicy:
     :param kd: joint PD damping (N m s/rad).
     :param ramp_periods: start-up ramp of the gait amplitude, in periods.
     :param scale: explicit amplitude scale (overrides ``matched``).
+    :param feedforward: include the inverse-dynamics feedforward (False: PD tracking only, for
+        studies).
     :param best_effort: with ``matched=True``, when no scale reaches the target speed (for the
         U posture's power and torque-rate gaits the nonlinear body peaks near -87 mm/s), use the
         fastest scale instead of raising :class:`SpeedUnreachableError`; ``reached_target`` then
@@ -71,7 +73,8 @@ class ExpertPolicy:
     """
 
     def __init__(self, core, *, matched: bool = False, kp: float = DEFAULT_KP, kd: float = DEFAULT_KD,
-                 ramp_periods: float = 1.0, scale: float | None = None, best_effort: bool = False) -> None:
+                 ramp_periods: float = 1.0, scale: float | None = None, best_effort: bool = False,
+                 feedforward: bool = True) -> None:
         for name, val in (("kp", kp), ("kd", kd), ("ramp_periods", ramp_periods)):
             if not (np.isfinite(val) and val >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
@@ -84,6 +87,7 @@ class ExpertPolicy:
         self.chain = m.chain
         self.model = m.bilinear if self.cfg.dynamics == "bilinear" else m.chain
         self.kp, self.kd = float(kp), float(kd)
+        self.feedforward = bool(feedforward)
         self.matched = bool(matched)
         gait = m.gait
         self.reached_target = None
@@ -129,7 +133,7 @@ class ExpertPolicy:
         """Joint torques (N, l) of the tracking law at clock times t (N,) for full states."""
         B_a = self.chain.B_act
         th_r, dth_r, _ = self.ref.at(t)
-        u_ff = feedforward_torque(self.model, self.ref, t + 0.5 * self.dt, v)
+        u_ff = feedforward_torque(self.model, self.ref, t + 0.5 * self.dt, v) if self.feedforward else 0.0
         return u_ff + self.kp * ((th_r - theta) @ B_a) + self.kd * ((dth_r - dtheta) @ B_a)
 
     def _state_from_obs(self, obs: np.ndarray):
@@ -172,7 +176,7 @@ class ExpertPolicy:
         else:
             th_r, dth_r, _ = self.ref.at(t + 0.5 * self.dt)
             B_a = self.chain.B_act
-            u_ff = feedforward_torque(self.model, self.ref, t + 0.5 * self.dt, v)
+            u_ff = feedforward_torque(self.model, self.ref, t + 0.5 * self.dt, v) if self.feedforward else 0.0
             kp, kd = self.cfg.servo_kp, self.cfg.servo_kd
             setpoint = th_r @ B_a + (u_ff + kd * (dth_r @ B_a)) / kp
             act = (setpoint - self.core.phi_eta_a) / self.core.servo_range
