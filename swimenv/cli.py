@@ -13,6 +13,9 @@ import sys
 # name -> module; modules are imported only when their command runs (keeps --help fast).
 COMMANDS: dict[str, str] = {
     "simulate": "swimenv.commands.simulate",
+    "solve": "swimenv.commands.solve",
+    "table2": "swimenv.commands.table2",
+    "figures": "swimenv.commands.figures",
     "render": "swimenv.commands.render",
     "train": "swimenv.commands.train",
     "evaluate": "swimenv.commands.evaluate",

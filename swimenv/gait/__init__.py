@@ -24,7 +24,20 @@ from swimenv.gait.solver import (
 )
 
 __all__ = [
-    "AmplitudeBoundError", "GaitError", "InfeasibleConstraintError", "Lemma2Result", "SymmetryError",
-    "UnboundedObjectiveError", "lemma2", "DEFAULT_GRID_POINTS", "DEFAULT_OMEGA_RANGE", "GaitProblem",
-    "GaitSolution", "clear_cache", "mirror_map", "pareto_curve", "phasor_constraint_residual", "solve_gait",
+    "DEFAULT_GRID_POINTS",
+    "DEFAULT_OMEGA_RANGE",
+    "AmplitudeBoundError",
+    "GaitError",
+    "GaitProblem",
+    "GaitSolution",
+    "InfeasibleConstraintError",
+    "Lemma2Result",
+    "SymmetryError",
+    "UnboundedObjectiveError",
+    "clear_cache",
+    "lemma2",
+    "mirror_map",
+    "pareto_curve",
+    "phasor_constraint_residual",
+    "solve_gait",
 ]

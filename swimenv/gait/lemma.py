@@ -20,14 +20,14 @@ import numpy as np
 import scipy.linalg
 
 __all__ = [
+    "AmplitudeBoundError",
     "GaitError",
     "InfeasibleConstraintError",
-    "UnboundedObjectiveError",
-    "AmplitudeBoundError",
-    "SymmetryError",
     "Lemma2Result",
-    "lemma2",
+    "SymmetryError",
+    "UnboundedObjectiveError",
     "hermitian_part",
+    "lemma2",
 ]
 
 

@@ -35,7 +35,6 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
 from swimenv.costs import Cost, get_cost
 from swimenv.gait.lemma import (
@@ -682,10 +681,6 @@ class _Solver:
         return p.amp, p, lam_g
 
 
-class _Converged(Exception):
-    pass
-
-
 def _pareto(sol: _Solver, bound: float, amp_rtol: float):
     """Smallest eps (largest beta) whose optimum has ||theta_hat||^2 <= bound.
 
@@ -753,20 +748,32 @@ def _pareto(sol: _Solver, bound: float, amp_rtol: float):
         t = t + step
     else:  # pragma: no cover
         raise AmplitudeBoundError(f"could not bracket the Pareto weight for ||theta_hat||^2 <= {bound:g}")
-    tl = max(r[0] for r in evals if r[1] > 0)
-    th = feasible()[0]
-
-    def fun(t):
-        rec = run(t)
-        if rec[1] <= 0 and rec[1] > np.log1p(-amp_rtol):
-            raise _Converged
-        return rec[1] if np.isfinite(rec[1]) else 1e3
-
-    if not (feasible()[1] > np.log1p(-amp_rtol)):
-        try:
-            brentq(fun, tl, th, xtol=1e-13, rtol=4 * np.finfo(float).eps, maxiter=200)
-        except _Converged:
-            pass
+    # Root of h in [tl, th]: secant (Illinois) steps while both ends are finite, bisection
+    # otherwise; stop when the amplitude is within amp_rtol below the bound, or the bracket is
+    # narrower than 1e-9 in log eps (a jump between branches: keep the feasible side).
+    lo = max((r for r in evals if r[1] > 0), key=lambda r: r[0])
+    hi = feasible()
+    tl, hl, th, hh = lo[0], lo[1], hi[0], hi[1]
+    side = 0
+    for _ in range(200):
+        if hh > np.log1p(-amp_rtol) or th - tl < 1e-9:
+            break
+        if np.isfinite(hl) and hl > hh:
+            t = th - hh * (th - tl) / (hh - hl)
+            t = min(max(t, tl + 1e-3 * (th - tl)), th - 1e-3 * (th - tl))
+        else:
+            t = 0.5 * (tl + th)
+        _, ht, _, _ = run(t)
+        if ht > 0:
+            tl, hl = t, ht
+            if side == -1:
+                hh *= 0.5
+            side = -1
+        else:
+            th, hh = t, ht
+            if side == 1 and np.isfinite(hl):
+                hl *= 0.5
+            side = 1
     t_best, _, p, lam_g = feasible()
     return float(np.exp(t_best)), p, lam_g
 
@@ -935,14 +942,14 @@ def pareto_curve(model, cost: str | Cost, bounds, *, symmetric: bool = False, **
 
     :param bounds: amplitude bounds ||theta_hat||^2 to solve for.
     :returns: dict of arrays ``bound``, ``amplitude_sq``, ``mean_cost``, ``omega``, ``one_minus_beta``
-        (NaN where the bound is unreachable).
+        (NaN where the bound is unreachable or the optimum leaves the swept frequency range).
     """
     out = {k: [] for k in ("bound", "amplitude_sq", "mean_cost", "omega", "one_minus_beta")}
     for b in bounds:
         try:
             s = solve_gait(model, cost, amplitude_bound=float(b), symmetric=symmetric, **kw)
             vals = (b, s.amplitude_sq, s.mean_cost, s.omega, s.one_minus_beta)
-        except AmplitudeBoundError:
+        except GaitError:  # unreachable bound, or an optimum off the swept range
             vals = (b, np.nan, np.nan, np.nan, np.nan)
         for k, v in zip(out, vals):
             out[k].append(v)
