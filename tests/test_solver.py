@@ -171,7 +171,7 @@ def test_symmetric_optimum_never_below_unrestricted(bm, sols, cost):
     assert sym.torque_phasor.shape == (17,)
     S = mirror_map(bm.eta)
     assert np.linalg.norm(S @ sym.theta_phasor - sym.theta_phasor) <= 1e-8 * np.linalg.norm(sym.theta_phasor)
-    assert sym.mean_cost >= full.mean_cost * (1 - 1e-9)
+    assert sym.mean_cost >= full.mean_cost * (1 - 1e-7)  # full: amplitude within 1e-8 below the bound
     if cost == "torque_rate":
         assert sym.mean_cost > full.mean_cost * (1 + 1e-5)  # strictly: the paper's observation
     else:

@@ -101,10 +101,26 @@ def lemma2(X, Y, *, rtol: float = 1e-9) -> Lemma2Result:
     X, Y = _check_pair(X, Y)
     wy = np.linalg.eigvalsh(Y)
     sy = max(float(np.max(np.abs(wy))), 0.0)
-    if sy == 0.0 or wy[-1] <= rtol * sy:
+    # eigenvalues are accurate to ~eps ||Y||: a positive one above that is genuinely positive
+    if sy == 0.0 or wy[-1] <= 1e3 * np.finfo(float).eps * sy:
         raise InfeasibleConstraintError(
             f"constraint q*Yq = 1 is infeasible: the largest eigenvalue of Y is {wy[-1]:.3g} <= 0 (Lemma 2)")
-    sx = float(np.max(np.abs(np.linalg.eigvalsh(X))))
+    wx = np.linalg.eigvalsh(X)
+    sx = float(np.max(np.abs(wx)))
+    if wx[0] > 1e-10 * sx:
+        # Definite case X > 0: lambda_o = 1 / mu_max(X^-1/2 Y X^-1/2); every vector of the top
+        # eigenspace has q*Yq = mu_max q*Xq > 0, so a repeated lambda_o needs no special care.
+        w, V = np.linalg.eigh(X)
+        S = V / np.sqrt(w)
+        mu, U = np.linalg.eigh(hermitian_part(S.conj().T @ Y @ S))
+        if mu[-1] <= 0:
+            raise InfeasibleConstraintError(
+                "constraint q*Yq = 1 is infeasible: Y has no positive eigenvalue (Lemma 2)")
+        top = mu >= mu[-1] * (1 - 1e-9)
+        q = S @ U[:, -1]
+        q = q / np.sqrt(np.real(q.conj() @ Y @ q))
+        return Lemma2Result(lam=float(1.0 / mu[-1]), q=q, multiplicity=int(top.sum()),
+                            objective=float(np.real(q.conj() @ X @ q)))
     # Generalized eigenvalues of (X, Y), homogeneous form alpha / beta (beta = 0: infinite).
     ab = scipy.linalg.eigvals(X, Y, homogeneous_eigvals=True)
     alpha, beta = ab[0], ab[1]

@@ -379,25 +379,39 @@ class _Point:
 
 
 def _point(prob: GaitProblem, omega: float, eps: float) -> _Point:
-    """Lemma 2 for the scalarised pair at one frequency, with d lambda / d omega."""
+    """Lemma 2 for the scalarised pair at one frequency, with d lambda / d omega (lambda = +inf
+    where the velocity constraint is infeasible)."""
+    try:
+        return _point_raw(prob, omega, eps)
+    except InfeasibleConstraintError:
+        return _Point(float(omega), np.inf, np.nan, None, None, np.nan)
+
+
+def _point_raw(prob: GaitProblem, omega: float, eps: float) -> _Point:
     ev = prob.evaluate([omega], derivatives=True)
     X = ev["X"][0] + eps * ev["A"][0]
     Y = ev["Y"][0]
+    # Work in the whitened coordinates w = R q (P = Q R, A = R* R): much better conditioned than q
+    # when P is large (soft postures at low frequency).
+    _, R = np.linalg.qr(ev["P"][0])
+    Ri = np.linalg.inv(R)
+    Xt = hermitian_part(_H(Ri) @ X @ Ri)
+    Yt = hermitian_part(_H(Ri) @ Y @ Ri)
     q = None
     try:
-        L = np.linalg.cholesky(X)
+        L = np.linalg.cholesky(Xt)
         Li = np.linalg.inv(L)
-        w, V = np.linalg.eigh(hermitian_part(Li @ Y @ _H(Li)))
+        w, V = np.linalg.eigh(hermitian_part(Li @ Yt @ _H(Li)))
         if w[-1] <= 0:
             raise InfeasibleConstraintError(f"velocity constraint infeasible at omega = {omega:.6g} rad/s")
-        if w.shape[0] < 2 or w[-1] - w[-2] > 1e-9 * abs(w[-1]):
-            lam = 1.0 / w[-1]
-            q = _H(Li) @ V[:, -1] / np.sqrt(w[-1])
+        # X > 0: every vector of the top eigenspace has q*Yq > 0 (also when it is repeated)
+        lam = 1.0 / w[-1]
+        q = Ri @ (_H(Li) @ V[:, -1]) / np.sqrt(w[-1])
     except np.linalg.LinAlgError:
         pass
-    if q is None:  # indefinite X or repeated lambda_o: the general Lemma 2
-        res = lemma2(X, Y)
-        lam, q = res.lam, res.q
+    if q is None:  # indefinite X: the general Lemma 2
+        res = lemma2(Xt, Yt)
+        lam, q = res.lam, Ri @ res.q
     q = q / np.sqrt(np.real(np.conj(q) @ Y @ q))
     dX = ev["dX"][0] + eps * ev["dA"][0]
     dlam = float(np.real(np.conj(q) @ (dX - lam * ev["dY"][0]) @ q))  # Hellmann-Feynman
