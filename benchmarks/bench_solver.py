@@ -15,14 +15,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core, before numpy is 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import time  # noqa: E402
+import argparse
+import time
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from swimenv.gait import solve_gait  # noqa: E402
-from swimenv.gait.solver import _as_bilinear  # noqa: E402
-from swimenv.model import BodyParams, straight_posture, u_posture  # noqa: E402
+from swimenv.gait import solve_gait
+from swimenv.gait.solver import _as_bilinear
+from swimenv.model import BodyParams, straight_posture, u_posture
 
 
 def time_solve(bm, cost: str, repeat: int) -> tuple[float, float, object]:

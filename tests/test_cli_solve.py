@@ -47,7 +47,7 @@ def test_solve_options_and_text_output(capsys):
     (["solve", "--actuated", "0,40"], "actuated"),
 ])
 def test_solve_errors_one_line_exit_2(capsys, argv, match):
-    rc, out, err = _run(capsys, argv)
+    rc, _out, err = _run(capsys, argv)
     assert rc == 2
     assert match in err and err.count("\n") == 1 and err.startswith("swimenv solve: error:")
 

@@ -58,9 +58,9 @@ def run(args: argparse.Namespace) -> int:
               f"{_rel(r['v_nonlinear'], r['paper_v_nonlinear']):>7} | {1e3 * r['v_bilinear']:>9.1f} "
               f"{1e3 * r['paper_v_bilinear']:>7.1f} {_rel(r['v_bilinear'], r['paper_v_bilinear']):>7}")
     print()
-    print(f"{'cost':<13} {'mean cost':>14} {'1 - beta':>10} {'|theta|^2':>9} {'mirror sym':>10} {'solve ms':>8}")
+    print(f"{'cost':<13} {'mean cost':>24} {'1 - beta':>10} {'|theta|^2':>9} {'mirror sym':>10} {'solve ms':>8}")
     for r in rows:
         unit = get_cost(r["cost"]).unit
-        print(f"{r['cost']:<13} {r['mean_cost']:>10.5g} {unit:<4}{r['one_minus_beta']:>10.3e} {r['amplitude_sq']:>9.4f} "
+        print(f"{r['cost']:<13} {r['mean_cost']:>11.5g} {unit:<12} {r['one_minus_beta']:>10.3e} {r['amplitude_sq']:>9.4f} "
               f"{r['mirror_symmetric']!s:>10} {1e3 * r['solve_seconds']:>8.1f}")
     return 0
