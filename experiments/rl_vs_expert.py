@@ -37,12 +37,12 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -254,9 +254,9 @@ class Scheduler:
             time.sleep(0.5)
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
         Path(job["dir"]).mkdir(parents=True, exist_ok=True)
-        logf = open(Path(job["dir"]) / "job.log", "a")
-        proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--_job", json.dumps(job)],
-                                cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=logf, text=True)
+        with open(Path(job["dir"]) / "job.log", "a") as logf:  # the child keeps its own handle
+            proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--_job", json.dumps(job)],
+                                    cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=logf, text=True)
         self.running.append((proc, job, time.time()))
 
     def poll(self) -> None:
@@ -307,7 +307,7 @@ def gait_shape(ev: dict) -> dict:
 
 def profile_similarity(a, b) -> float | None:
     """Cosine similarity of two complex joint-angle profiles (1 = same shape up to a scale and phase)."""
-    if not a or not b:
+    if not a or not b or not all(x.get(k) for x in (a, b) for k in ("joint_amplitudes", "joint_phases")):
         return None
     za = np.asarray(a["joint_amplitudes"]) * np.exp(1j * np.asarray(a["joint_phases"]))
     zb = np.asarray(b["joint_amplitudes"]) * np.exp(1j * np.asarray(b["joint_phases"]))
@@ -415,9 +415,9 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
              "the experts. `sim` = cosine similarity of the complex joint-angle profile to the expert's; "
              "`lag` = phase lag per joint (rad, a travelling wave has a steady lag); `sym` = mirror symmetry "
              "of the amplitude profile (1 = symmetric).", "",
-             "| env | cost | dynamics | agent | steps | min | mean cost | v_x (mm/s) | success | CoT | "
+             "| env | cost | dynamics | agent | steps | min | mean cost | v_x (mm/s) | success | diverged | CoT | "
              "cost/expert | v/expert | cost/matched | v/matched | ω (rad/s) | sim | lag | sym | P+ (mW) |",
-             "|" + "---|" * 19]
+             "|" + "---|" * 20]
     for r in clean:
         u, s = unit.get(r["cost"], ("", 1.0))
         mc = f"{_fmt(r['mean_cost'] and r['mean_cost'] * s)} ± {_fmt(r['mean_cost_sd'] and r['mean_cost_sd'] * s, '.2g')} {u}"
@@ -425,6 +425,7 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
         lines.append(
             f"| {r['env'].split('/')[-1]} | {r['cost']} | {r['dynamics']} | {r['agent']} | {r['timesteps']:,} | "
             f"{_fmt(r['train_minutes'], '.1f')} | {mc} | {vx} | {_fmt(r['success_rate'], '.2f')} | "
+            f"{_fmt(r['diverged_rate'], '.2f')} | "
             f"{_fmt(r['cost_of_transport'])} | {_fmt(r['cost_ratio'], '.2f')} | {_fmt(r['speed_ratio'], '.2f')} | "
             f"{_fmt(r['cost_ratio_matched'], '.2f')} | {_fmt(r['speed_ratio_matched'], '.2f')} | "
             f"{_fmt(r['gait_frequency'], '.1f')} | {_fmt(r['profile_similarity'], '.2f')} | "
@@ -446,11 +447,15 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
     out, runs = Path(cfg.out), Path(cfg.runs)
     groups = expert_groups(cells)
     colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5"}
-    # learning curves
-    fig, axes = plt.subplots(2, len(groups), figsize=(4.2 * len(groups), 6.5), squeeze=False)
+    # learning curves: eval v_x, mean cost (display units) and episode reward vs env steps
+    unit = {"power": (1e3, "mW"), "bending_rate": (1.0, "rad²/s²"), "torque_rate": (1e12, "(µN·m)²/s²")}
+    fig, axes = plt.subplots(3, len(groups), figsize=(4.2 * len(groups), 9), squeeze=False)
     for j, g in enumerate(groups):
         ed = Cell(*g, "expert").dir(runs).parent
-        for i, (key, scale, lab) in enumerate((("v_x", 1e3, "eval v_x (mm/s)"), ("mean_cost", 1.0, "eval mean cost"))):
+        cs, cu = unit.get(g[1], (1.0, ""))
+        for i, (key, scale, lab) in enumerate((("v_x", 1e3, "eval v_x (mm/s)"),
+                                               ("mean_cost", cs, f"eval mean {g[1]} ({cu})"),
+                                               ("mean_reward", 1.0, "eval episode reward"))):
             ax = axes[i, j]
             for c in cells:
                 if c.group != g:
@@ -462,18 +467,20 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
                     with open(p) as fh:
                         rr = [r for r in csv.DictReader(fh) if r.get(key)]
                     if rr:
-                        ax.plot([float(r["timesteps"]) for r in rr], [scale * float(r[key]) for r in rr],
-                                color=colors[c.agent], alpha=0.8, label=f"ppo-{c.agent}" if s == cfg.seeds[0] else None)
+                        ax.plot([float(r["timesteps"]) for r in rr], [scale * float(r[key]) for r in rr], "o-",
+                                ms=2, color=colors[c.agent], alpha=0.8,
+                                label=f"ppo-{c.agent}" if s == cfg.seeds[0] else None)
             for p, ls in (("expert", "--"), ("expert-matched", ":")):
                 ev = _load(ed / f"{p}.json")
-                if ev and ev.get(key) is not None:
-                    ax.axhline(scale * ev[key], color=colors[p], ls=ls, label=p)
+                k = "episode_reward" if key == "mean_reward" else key
+                if ev and ev.get(k) is not None:
+                    ax.axhline(scale * ev[k], color=colors[p], ls=ls, label=p)
             if key == "v_x":
                 ax.axhline(-100.0, color="r", lw=0.6, alpha=0.5, label="target")
+            if key == "mean_reward":
+                ax.set_yscale("symlog", linthresh=1e2)
             ax.set_xlabel("env steps")
             ax.set_ylabel(lab)
-            if key == "mean_cost":
-                ax.set_yscale("symlog", linthresh=1e-6 if g[1] == "power" else 1.0)
             ax.set_title(f"{g[0].split('/')[-1]} {g[1]} {g[2]}", fontsize=9)
             ax.legend(fontsize=6)
     fig.tight_layout()

@@ -20,9 +20,9 @@ import pytest
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 
-from swimenv.cli import main  # noqa: E402
-from swimenv.rl.config import entry_to_hyperparams, load_hyperparams, parse_schedule  # noqa: E402
-from swimenv.rl.evaluate import episode_metrics, gait_spectrum, summarize  # noqa: E402
+from swimenv.cli import main
+from swimenv.rl.config import entry_to_hyperparams, load_hyperparams, parse_schedule
+from swimenv.rl.evaluate import episode_metrics, gait_spectrum, summarize
 
 ENV = "swimenv/Jellyfish-v0"
 REPO = Path(__file__).resolve().parents[1]
@@ -64,7 +64,7 @@ def test_config_parses_zoo_strings_and_schedules():
         "policy_kwargs": "dict(log_std_init=-2, activation_fn=nn.ReLU, net_arch=[dict(pi=[64], vf=[64])])",
         "learning_rate": "lin_3e-4", "gamma": 0.999})
     assert hp.n_timesteps == 100_000 and hp.normalize and hp.normalize_kwargs == {"norm_obs": True, "norm_reward": False}
-    import torch.nn as nn
+    from torch import nn
 
     pk = hp.resolved_policy_kwargs()
     assert pk["activation_fn"] is nn.ReLU and pk["net_arch"] == [{"pi": [64], "vf": [64]}]

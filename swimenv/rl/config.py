@@ -36,8 +36,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Hyperparams", "load_hyperparams", "default_config_path", "parse_schedule", "parse_dict_string",
-           "horizon_gamma"]
+__all__ = [
+    "Hyperparams",
+    "default_config_path",
+    "horizon_gamma",
+    "load_hyperparams",
+    "parse_dict_string",
+    "parse_schedule",
+]
 
 # Keys consumed by the training script rather than passed to the algorithm (as in rl-zoo).
 _ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "normalize_kwargs", "env_kwargs", "env_wrapper",
@@ -150,7 +156,7 @@ def parse_dict_string(value) -> dict:
 
 def _resolve_symbols(obj):
     if isinstance(obj, _Symbol):
-        import torch.nn as nn  # lazy: only training needs torch
+        from torch import nn  # lazy: only training needs torch
 
         name = obj.name.split(".")[-1]
         if hasattr(nn, name):

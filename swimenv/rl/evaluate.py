@@ -45,8 +45,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["TRANSIENT_SECONDS", "EpisodeMetrics", "episode_metrics", "summarize", "evaluate_policy_spec",
-           "PolicyLoadError", "Rollout", "run_episodes", "gait_spectrum"]
+__all__ = [
+    "TRANSIENT_SECONDS",
+    "EpisodeMetrics",
+    "PolicyLoadError",
+    "Rollout",
+    "episode_metrics",
+    "evaluate_policy_spec",
+    "gait_spectrum",
+    "run_episodes",
+    "summarize",
+]
 
 TRANSIENT_SECONDS = 0.5
 SUCCESS_TOLERANCE = 0.05

@@ -43,7 +43,16 @@ def make_expert_for(env, matched: bool | str = "auto"):
         except TypeError:
             envs = getattr(env, "envs", None)
             dyn = _core_of(envs[0]).cfg.dynamics if envs else "nonlinear"
-        matched = dyn != "bilinear"
+        if dyn == "bilinear":
+            return ExpertPolicy.from_env(env, matched=False)
+        try:
+            return ExpertPolicy.from_env(env, matched=True)
+        except ValueError as exc:  # e.g. the target speed is out of reach of any amplitude scale
+            import warnings
+
+            warnings.warn(f"residual expert: speed-matched expert unavailable ({exc}); using the paper's gait",
+                          stacklevel=2)
+            return ExpertPolicy.from_env(env, matched=False)
 
     try:
         return ExpertPolicy.from_env(env, matched=matched)

@@ -45,8 +45,16 @@ import numpy as np
 from swimenv.rl.config import Hyperparams, load_hyperparams
 from swimenv.rl.evaluate import _jsonable, episode_metrics, summarize, write_json_atomic
 
-__all__ = ["train", "TrainResult", "make_venv", "wrap_mode", "latest_checkpoint", "ALGOS", "MODES",
-           "RunExistsError"]
+__all__ = [
+    "ALGOS",
+    "MODES",
+    "RunExistsError",
+    "TrainResult",
+    "latest_checkpoint",
+    "make_venv",
+    "train",
+    "wrap_mode",
+]
 
 MODES = ("torque", "servo", "residual")
 KEEP_CHECKPOINTS = 2
