@@ -23,7 +23,11 @@ COMMANDS: dict[str, str] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="swimenv", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="swimenv",
+        description="swimenv: the optimal harmonic gait of an n-link swimmer (Blair & Iwasaki), its simulation, "
+        "Gymnasium environments and RL baselines. Run `swimenv COMMAND --help` for a command's options.",
+    )
     from swimenv import __version__
 
     parser.add_argument("--version", action="version", version=f"swimenv {__version__}")
