@@ -374,7 +374,9 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
 
         env_kwargs = overrides
         venv = make_venv(env_id, episodes, seed, env_kwargs)
-        agent = ExpertPolicy.from_env(venv, matched=(policy == "expert-matched"))
+        # the speed-matched expert falls back to the fastest amplitude when the target is out of
+        # reach (the U posture's power gait peaks near -87 mm/s); the summary says so
+        agent = ExpertPolicy.from_env(venv, matched=(policy == "expert-matched"), best_effort=True)
         raw_fn = None
         mode = env_kwargs.get("action_mode", "torque")
     else:
@@ -405,6 +407,9 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
     out.update(policy=policy, env_id=env_id, mode=mode, env_kwargs=_jsonable(env_kwargs), transient=transient,
                window=max(0.0, float(np.mean([e.length for e in eps])) - transient), target_speed=target,
                control_dt=dt, seed=seed)
+    if policy in ("expert", "expert-matched"):
+        out["amplitude_scale"] = agent.scale
+        out["matched_reached_target"] = agent.reached_target
     if core is not None:
         out["expert_reference"] = {"gait_omega": float(core.model.gait_omega), "c_ref": float(core.model.c_ref)}
     if return_traces:
