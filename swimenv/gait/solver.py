@@ -68,6 +68,22 @@ def _H(M: np.ndarray) -> np.ndarray:
     return np.conj(np.swapaxes(M, -1, -2))
 
 
+def _rmul(A: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """A @ V for a real matrix A (m, n) and a complex batch V (N, n, k), as one real GEMM per
+    batch element on the interleaved (re, im) parts of V."""
+    V = np.ascontiguousarray(V, dtype=complex)
+    return np.ascontiguousarray(np.matmul(A, V.view(np.float64))).view(np.complex128)
+
+
+def _cmul(A: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """A @ V for a constant (nonzero) complex matrix A, using real GEMMs for its nonzero parts."""
+    re, im = np.real(A), np.imag(A)
+    if not np.any(im):
+        return _rmul(np.ascontiguousarray(re), V)
+    out = 1j * _rmul(np.ascontiguousarray(im), V)
+    return out + _rmul(np.ascontiguousarray(re), V) if np.any(re) else out
+
+
 # ---------------------------------------------------------------------------------- symmetry
 def mirror_map(eta: np.ndarray, *, atol: float = 1e-9) -> np.ndarray | None:
     """The mirror about the x axis as a map of link-angle perturbations, or None.
@@ -191,6 +207,21 @@ class GaitProblem:
         E[:n, :n] = np.eye(n)
         E[n:, n:] = T
         self.Pi = [E.T @ c @ E for c in (p0, c1, c2)]  # coefficients of w^0, w^1, w^2
+        # The amplitude-orthonormal basis (see :meth:`whitened`): Nc spans the orthogonal
+        # complement of range(B_a T); theta_hat = P q for some q iff Nc^T M(w) theta_hat = 0.
+        Ub, sb, _ = np.linalg.svd(self.Bq)
+        if sb[-1] <= 1e-12 * sb[0]:
+            raise GaitError("the actuated joint torques B_a T must be linearly independent")
+        self.Nc = Ub[:, self.r:]
+        self.Bq_pinv = np.linalg.pinv(self.Bq)
+        self._NK, self._ND, self._NJ = (self.Nc.T @ A for A in (self.K0, self.D, self.J))
+        if np.any(np.real(self.Q1)):
+            raise GaitError("internal: Q1 must be purely imaginary")
+        # nonzero blocks (tt, tu, uu) of each coefficient of Pi (w^0, w^1, w^2), None when zero
+        self._pi_blocks = []
+        for Ck in self.Pi:
+            blks = (Ck[:n, :n], Ck[:n, n:], Ck[n:, n:])
+            self._pi_blocks.append(tuple(np.ascontiguousarray(b) if np.any(b) else None for b in blks))
 
     # ------------------------------------------------------------------ eq. (7), batched
     def _blocks(self, w: np.ndarray, order: int):
@@ -210,8 +241,100 @@ class GaitProblem:
             out.append(acc)
         return out
 
+    def _M(self, w: np.ndarray) -> np.ndarray:
+        w3 = w[:, None, None]
+        return self.K0[None] + 1j * w3 * self.D[None] - (w3 * w3) * self.J[None]
+
+    def whitened(self, omega) -> dict:
+        """Eq. (7) in amplitude-orthonormal coordinates, for a batch of frequencies.
+
+        The link-angle phasors reachable with torques u = T q form the r-dimensional subspace
+        S(w) = P_w C^r = {theta : Nc^T M(w) theta = 0} (M(w) = v_x Lam_1 + K + j w D - w^2 J, Nc
+        an orthonormal basis of range(B_a T)^perp). With W(w) an orthonormal basis of S(w)
+        (from a QR of (Nc^T M)^*) and G(w) = (B_a T)^+ M W, write theta_hat = W c, q = G c. Then
+        ||theta_hat||^2 = c* c (A = I exactly), and the pair of Lemma 1 is congruent (q = G c)
+        to::
+
+            Xt = [W; G]* Pi(jw) [W; G],   Yt = W* (j (w / v_x)(Lam_1 - Lam_1^T) - 2 C_1) W / (4 a_1).
+
+        Nothing here inverts M, so nothing depends on the conditioning of P: forming P*QP in the
+        q coordinates (entries ~ ||P||^2, e.g. 1e27 at 0.05 rad/s for a 50-link straight chain,
+        where cond(P) ~ 1e9) leaves the small eigenvalues of Y as rounding noise, and whitening
+        with R^-1 (P = QR) amplifies that noise into spurious feasible "gaits".
+
+        :param omega: frequencies (N,) in rad/s.
+        :returns: dict with ``omega``, ``W`` (N, n, r), ``G`` (N, r, r), ``X``
+            and ``Y`` (N, r, r) Hermitian.
+        """
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        w3 = w[:, None, None]
+        m = self.n - self.r
+        C = self._NK[None] + 1j * w3 * self._ND[None] - (w3 * w3) * self._NJ[None]
+        Qc, _ = np.linalg.qr(_H(C), mode="complete")
+        W = np.ascontiguousarray(Qc[:, :, m:])
+        WH = np.ascontiguousarray(_H(W))
+        # M W and the constant-matrix products as real GEMMs on the (re, im) pairs of W
+        KW, DW, JW = (_rmul(A, W) for A in (self.K0, self.D, self.J))
+        MW = KW + 1j * w3 * DW - (w3 * w3) * JW
+        G = _rmul(self.Bq_pinv, MW)
+        X = np.zeros((w.shape[0], self.r, self.r), dtype=complex)
+        for k, (tt, tu, uu) in enumerate(self._pi_blocks):
+            c = w3**k
+            if tt is not None:
+                X = X + c * (WH @ _cmul(tt, W))
+            if tu is not None:
+                Gx = c * (WH @ _cmul(tu, G))
+                X = X + Gx + _H(Gx)
+            if uu is not None:
+                X = X + c * (_H(G) @ _cmul(uu, G))
+        Y = WH @ (_rmul(self.Q0, W) + 1j * w3 * _rmul(np.imag(self.Q1), W))
+        return {"omega": w, "W": W, "G": G, "X": hermitian_part(X), "Y": hermitian_part(Y)}
+
+    def forms(self, omega: float, theta: np.ndarray, q: np.ndarray, M: np.ndarray | None = None) -> dict:
+        """The quadratic forms of eq. (7) at one gait (theta_hat, q) and their w-derivatives.
+
+        x = z* Pi z (z = [theta; q]), y = theta* Q(w) theta, a = |theta|^2. The derivatives follow
+        the gait along the smooth family theta(w) in S(w) with d theta perpendicular to S(w)
+        (d theta = -C^+ C' theta, C = Nc^T M) and q(w) = (B_a T)^+ M theta(w); by the envelope
+        theorem any smooth parametrisation of S(w) gives d lambda / d w = dx + eps da - lambda dy
+        at the optimum (Hellmann-Feynman), without inverting M.
+        """
+        w = float(omega)
+        if M is None:
+            M = self._M(np.array([w]))[0]
+        dM = 1j * self.D - 2 * w * self.J
+        C = self._NK + 1j * w * self._ND - w * w * self._NJ
+        dC = 1j * self._ND - 2 * w * self._NJ
+        dth = -np.linalg.lstsq(C, dC @ theta, rcond=None)[0]
+        dq = self.Bq_pinv @ (dM @ theta + M @ dth)
+        wa = np.array([w])
+        tt, tu, uu = (None if b is None else b[0] for b in self._blocks(wa, 0))
+        tt1, tu1, uu1 = (None if b is None else b[0] for b in self._blocks(wa, 1))
+
+        def quad(tt, tu, uu, a1, b1, a2, b2):  # Re [a1; b1]* Pi [a2; b2]
+            r = 0.0
+            if tt is not None:
+                r += np.conj(a1) @ tt @ a2
+            if tu is not None:
+                r += np.conj(a1) @ tu @ b2 + np.conj(b1) @ np.conj(tu.T) @ a2
+            if uu is not None:
+                r += np.conj(b1) @ uu @ b2
+            return float(np.real(r))
+
+        Qw = self.Q0 + w * self.Q1
+        x = quad(tt, tu, uu, theta, q, theta, q)
+        dx = 2 * quad(tt, tu, uu, dth, dq, theta, q) + quad(tt1, tu1, uu1, theta, q, theta, q)
+        y = float(np.real(np.conj(theta) @ Qw @ theta))
+        dy = float(2 * np.real(np.conj(dth) @ Qw @ theta) + np.real(np.conj(theta) @ self.Q1 @ theta))
+        a = float(np.real(np.conj(theta) @ theta))
+        da = float(2 * np.real(np.conj(dth) @ theta))
+        return {"x": x, "dx": dx, "y": y, "dy": dy, "a": a, "da": da}
+
     def evaluate(self, omega, *, derivatives: bool = False) -> dict:
-        """P, X, Y, A = P*P (and their w-derivatives) for a batch of frequencies.
+        """P, X, Y, A = P*P (and their w-derivatives) for a batch of frequencies, in the q
+        coordinates of eq. (7) as written. Reference only: for ill-conditioned P (soft or
+        spring-free postures at low frequency) these lose all accuracy; the solver uses
+        :meth:`whitened` and :meth:`forms`.
 
         :param omega: frequencies (N,) in rad/s.
         :param derivatives: also return dP, dX, dY, dA (d/dw).
@@ -264,26 +387,20 @@ class GaitProblem:
 class _Grid:
     """The omega grid with everything that does not depend on eps precomputed.
 
-    With P = Q R (QR per frequency), A = R* R. In the coordinates w = R q the scalarised pair is
-    (Xt + eps I, Yt) with Xt = R^-* X R^-1, Yt = R^-* Y R^-1; diagonalising Xt = U diag(s) U*
-    and Z = U* Yt U gives, whenever s + eps > 0 (X + eps A > 0), lambda = 1 / mu_max with mu_max
-    the largest eigenvalue of diag(s + eps)^-1/2 Z diag(s + eps)^-1/2 (Lemma 2, definite case):
-    one batched Hermitian eigenvalue call per eps.
+    In the amplitude-orthonormal coordinates of :meth:`GaitProblem.whitened` (theta_hat = W c,
+    ||theta_hat||^2 = |c|^2) the scalarised pair is (Xt + eps I, Yt); diagonalising
+    Xt = U diag(s) U* and Z = U* Yt U gives, whenever s + eps > 0 (X + eps A > 0), lambda =
+    1 / mu_max with mu_max the largest eigenvalue of diag(s + eps)^-1/2 Z diag(s + eps)^-1/2
+    (Lemma 2, definite case): one batched Hermitian eigenvalue call per eps.
     """
 
     def __init__(self, prob: GaitProblem, omega: np.ndarray) -> None:
         self.prob = prob
         self.omega = omega
         self.x = np.log(omega)
-        ev = prob.evaluate(omega)
-        self.X, self.Y, self.A = ev["X"], ev["Y"], ev["A"]
-        _, R = np.linalg.qr(ev["P"])
-        Rinv = np.linalg.inv(R)
-        RiH = _H(Rinv)
-        Xt = hermitian_part(RiH @ self.X @ Rinv)
-        Yt = hermitian_part(RiH @ self.Y @ Rinv)
-        self.s, U = np.linalg.eigh(Xt)
-        self.Z = hermitian_part(_H(U) @ Yt @ U)
+        ev = prob.whitened(omega)
+        self.s, U = np.linalg.eigh(ev["X"])
+        self.Z = hermitian_part(_H(U) @ ev["Y"] @ U)
         self.s_scale = np.max(np.abs(self.s), axis=1)
         self._mu_amp = None
 
@@ -303,7 +420,7 @@ class _Grid:
         order = np.argsort(om, kind="stable")
         keep = np.concatenate([[True], np.diff(om[order]) > 1e-14 * om[order][1:]])
         order = order[keep]
-        for name in ("omega", "x", "X", "Y", "A", "s", "Z", "s_scale"):
+        for name in ("omega", "x", "s", "Z", "s_scale"):
             setattr(g, name, np.concatenate([getattr(self, name), getattr(other, name)])[order])
         g._mu_amp = None
         return g, order
@@ -373,7 +490,7 @@ class _Point:
     lam: float
     dlam: float
     q: np.ndarray
-    P: np.ndarray
+    theta: np.ndarray
     amp: float
     at_edge: bool = False
 
@@ -388,16 +505,11 @@ def _point(prob: GaitProblem, omega: float, eps: float) -> _Point:
 
 
 def _point_raw(prob: GaitProblem, omega: float, eps: float) -> _Point:
-    ev = prob.evaluate([omega], derivatives=True)
-    X = ev["X"][0] + eps * ev["A"][0]
-    Y = ev["Y"][0]
-    # Work in the whitened coordinates w = R q (P = Q R, A = R* R): much better conditioned than q
-    # when P is large (soft postures at low frequency).
-    _, R = np.linalg.qr(ev["P"][0])
-    Ri = np.linalg.inv(R)
-    Xt = hermitian_part(_H(Ri) @ X @ Ri)
-    Yt = hermitian_part(_H(Ri) @ Y @ Ri)
-    q = None
+    # Amplitude-orthonormal coordinates theta_hat = W c (GaitProblem.whitened): A = I.
+    ev = prob.whitened([omega])
+    Xt = ev["X"][0] + eps * np.eye(prob.r)
+    Yt = ev["Y"][0]
+    c = None
     try:
         L = np.linalg.cholesky(Xt)
         Li = np.linalg.inv(L)
@@ -406,17 +518,18 @@ def _point_raw(prob: GaitProblem, omega: float, eps: float) -> _Point:
             raise InfeasibleConstraintError(f"velocity constraint infeasible at omega = {omega:.6g} rad/s")
         # X > 0: every vector of the top eigenspace has q*Yq > 0 (also when it is repeated)
         lam = 1.0 / w[-1]
-        q = Ri @ (_H(Li) @ V[:, -1]) / np.sqrt(w[-1])
+        c = _H(Li) @ V[:, -1]
     except np.linalg.LinAlgError:
         pass
-    if q is None:  # indefinite X: the general Lemma 2
+    if c is None:  # indefinite X: the general Lemma 2
         res = lemma2(Xt, Yt)
-        lam, q = res.lam, Ri @ res.q
-    q = q / np.sqrt(np.real(np.conj(q) @ Y @ q))
-    dX = ev["dX"][0] + eps * ev["dA"][0]
-    dlam = float(np.real(np.conj(q) @ (dX - lam * ev["dY"][0]) @ q))  # Hellmann-Feynman
-    amp = float(np.real(np.conj(q) @ ev["A"][0] @ q))
-    return _Point(float(omega), float(lam), dlam, q, ev["P"][0], amp)
+        lam, c = res.lam, res.q
+    c = c / np.sqrt(np.real(np.conj(c) @ Yt @ c))
+    theta = ev["W"][0] @ c
+    q = ev["G"][0] @ c
+    f = prob.forms(omega, theta, q)
+    dlam = f["dx"] + eps * f["da"] - lam * f["dy"]  # Hellmann-Feynman (q*Yq = 1)
+    return _Point(float(omega), float(lam), float(dlam), q, theta, float(np.real(np.conj(c) @ c)))
 
 
 def _parabola(x: np.ndarray, lam: np.ndarray, i: int):
@@ -480,7 +593,7 @@ def _refine_cell(prob: GaitProblem, grid: _Grid, lam_c: np.ndarray, i: int, eps:
     if i == 0 or i == N - 1:
         p = _point(prob, float(np.exp(x[i])), eps)
         if (i == 0 and p.dlam >= 0) or (i == N - 1 and p.dlam <= 0):
-            return _Point(p.omega, p.lam, p.dlam, p.q, p.P, p.amp, at_edge=True)
+            return _Point(p.omega, p.lam, p.dlam, p.q, p.theta, p.amp, at_edge=True)
         i = min(max(i, 1), N - 2)
     off, _, curv = _parabola(x, lam_c, i)
     xl, xh = x[i - 1], x[i + 1]  # g(xl) < 0 < g(xh) presumed, checked lazily
@@ -915,7 +1028,7 @@ def solve_gait(model, cost: str | Cost, *, amplitude_bound: float | None = 10.0,
 def _finish(bm, prob: GaitProblem, p: _Point, eps: float, lam_g, grid_omega, bound, seconds) -> GaitSolution:
     chain = bm.chain
     q_full = prob.T @ p.q
-    theta_hat = p.P @ p.q
+    theta_hat = p.theta
     z = np.concatenate([theta_hat, q_full])
     Pi = prob.cost.pi(chain, p.omega)
     two_mean = float(np.real(np.conj(z) @ Pi @ z))
