@@ -14,7 +14,7 @@ SETTLE = 1.0  # s: the start-up ramp (1 period) and the velocity transient (~0.2
 def rollout(env, policy, seconds=2.0):
     obs, _ = env.reset(seed=0)
     policy.reset()
-    vx, vy, cost, t = [], [], [], []
+    vx, vy, cost = [], [], []
     while True:
         a, _ = policy.predict(obs)
         obs, r, term, trunc, info = env.step(a)

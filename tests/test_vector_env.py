@@ -53,7 +53,7 @@ def test_same_step_autoreset_and_final_obs():
     venv = make_vec(n=2, autoreset_mode=AutoresetMode.SAME_STEP, episode_seconds=0.005)
     assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     venv.reset(seed=0)
-    for k in range(5):
+    for _ in range(5):
         obs, rew, term, trunc, info = venv.step(np.zeros((2, 17)))
     assert trunc.all()
     assert info["_final_obs"].all() and info["final_obs"][0].shape == (40,)
@@ -125,7 +125,7 @@ def test_sb3_adapter_matches_dummy_vec_env():
     dv.seed(3)
     np.testing.assert_array_equal(ad.reset(), dv.reset())
     a = np.full((2, 17), 0.01, dtype=np.float32)
-    for k in range(6):
+    for _ in range(6):
         o1, r1, d1, i1 = ad.step(a)
         o2, r2, d2, i2 = dv.step(a)
         np.testing.assert_allclose(o1, o2, rtol=1e-5, atol=1e-6)

@@ -47,8 +47,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(res))
         return 0
-    f = lambda k, s=1.0, fmt=".4g": ("n/a" if res.get(k) is None else
-                                     f"{s * res[k]:{fmt}} ± {s * (res.get(k + '_sd') or 0):{fmt}}")
+    def f(k, s=1.0, fmt=".4g"):
+        if res.get(k) is None:
+            return "n/a"
+        return f"{s * res[k]:{fmt}} ± {s * (res.get(k + '_sd') or 0):{fmt}}"
     print(f"{res['policy']} on {res['env_id']} {res['env_kwargs']}: {res['episodes']} episodes, "
           f"metrics after {res['transient']:g} s")
     print(f"  mean cost          {f('mean_cost')}")
