@@ -2,7 +2,9 @@
 
 Prints the time of one full solve per cost at n = 18 (bilinearisation excluded, cache off) and its
 growth with the number of links n = 10 ... 100 (straight posture, which is a nominal posture for
-any n; bending-rate and torque-rate costs).
+any n and has no springs, K = 0; power, bending-rate and torque-rate costs; each cell gives the
+best time and the optimal omega). The U posture admits positive springs only for n ~ 18-30, so the
+growth study uses the straight chain.
 
 Run: ``python benchmarks/bench_solver.py [--repeat R]``.
 """
@@ -55,22 +57,23 @@ def main() -> None:
         print(f"{cost + ' (sym)':<14} {1e3 * (time.perf_counter() - t0):>8.1f}")
 
     print()
-    print("Growth with n (straight posture, v_x = -0.1 m/s, ||theta_hat||^2 <= 10)")
-    print(f"{'n':>4} {'bending_rate ms':>16} {'torque_rate ms':>15} {'bilinearize ms':>15}")
+    print("Growth with n (straight posture, v_x = -0.1 m/s, ||theta_hat||^2 <= 10; best ms @ omega rad/s)")
+    costs = ("power", "bending_rate", "torque_rate")
+    print(f"{'n':>4} " + " ".join(f"{c:>22}" for c in costs) + f" {'bilinearize ms':>15}")
     for n in (int(x) for x in args.sizes.split(",")):
         post = straight_posture(BodyParams(n_links=n))
         t0 = time.perf_counter()
         bmn = _as_bilinear(post)
         tb = time.perf_counter() - t0
-        r = max(2, args.repeat // 3)
+        r = max(2, args.repeat // 3) if n <= 50 else 1
         cells = []
-        for cost in ("bending_rate", "torque_rate"):
+        for cost in costs:
             try:
-                cells.append(f"{1e3 * time_solve(bmn, cost, r)[0]:.1f}")
+                best, _, s = time_solve(bmn, cost, r)
+                cells.append(f"{1e3 * best:.1f} @ {s.omega:.2f}")
             except ValueError as exc:  # report, do not hide, a failed solve
                 cells.append(f"failed ({type(exc).__name__})")
-        print(f"{n:>4} {cells[0]:>16} {cells[1]:>15} {1e3 * tb:>15.1f}")
-
+        print(" ".join([f"{n:>4}"] + [f"{c:>22}" for c in cells]) + f" {1e3 * tb:>15.1f}", flush=True)
 
 if __name__ == "__main__":
     main()

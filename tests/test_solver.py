@@ -212,3 +212,59 @@ def test_errors(bm):
     with pytest.raises(InfeasibleConstraintError, match="infeasible"):
         solve_gait(dead, "torque_rate")
     assert issubclass(InfeasibleConstraintError, GaitError)
+
+
+def _nullspace_lambda(bm, cost, omegas, eps):
+    """lambda(w) of the scalarised pair built independently of the solver: an SVD null-space basis
+    V of 1^T M(w) restricted to the reachable subspace (theta = V c, q = B_a^+ M V c), so that the
+    pair stays well conditioned where P = M^-1 B_a is not (spring-free chains at low w)."""
+    chain = bm.chain
+    Ba = chain.B_act
+    Bp = np.linalg.pinv(Ba)
+    v_x, a1 = bm.v_o[0], bm.a[0]
+    L1, C1 = bm.Lam[0], bm.Cq[0]
+    Nc = scipy.linalg.null_space(Ba.T)
+    out = []
+    for w in omegas:
+        M = v_x * L1 + bm.K + 1j * w * bm.D - w * w * bm.J
+        V = scipy.linalg.null_space(Nc.T @ M)
+        G = np.vstack([V, Bp @ M @ V])
+        X = G.conj().T @ get_cost(cost).pi(chain, w) @ G + eps * np.eye(V.shape[1])
+        Y = V.conj().T @ (1j * (w / v_x) * (L1 - L1.T) - 2 * C1) @ V / (4 * a1)
+        X, Y = 0.5 * (X + X.conj().T), 0.5 * (Y + Y.conj().T)
+        try:
+            mu = scipy.linalg.eigh(Y, X, eigvals_only=True)[-1]
+            out.append(1.0 / mu if mu > 0 else np.inf)
+        except np.linalg.LinAlgError:
+            try:
+                out.append(lemma2(X, Y).lam)
+            except InfeasibleConstraintError:
+                out.append(np.inf)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("n", [50, 100])
+def test_long_straight_chain_power(n):
+    """Spring-free straight chains (K = 0) of 50 and 100 links: P_w is badly conditioned at low w
+    (cond ~ 1e9 at 0.05 rad/s for n = 50), which once produced spurious zero-cost low-frequency
+    'gaits' (UnboundedObjectiveError / AmplitudeBoundError). The optimum must satisfy eq. (5), the
+    shape equation and the amplitude bound, and be reproduced by an independent construction."""
+    bm = bilinearize(straight_posture(BodyParams(n_links=n)))
+    s = solve_gait(bm, "power", use_cache=False)
+    th, q, w = s.theta_phasor, s.torque_phasor, s.omega
+    a1, v_x = bm.a[0], bm.v_o[0]
+    r = (2 * a1 + np.real(th.conj() @ bm.Cq[0] @ th)) * v_x + np.real((1j * w * th).conj() @ bm.Lam[0] @ th)
+    assert abs(r) <= 1e-8 * abs(2 * a1 * v_x)
+    assert s.constraint_residual <= 1e-8
+    assert s.amplitude_sq <= 10.0 * (1 + 1e-6)
+    assert s.bound_active and s.amplitude_sq == pytest.approx(10.0, rel=1e-6)
+    M = v_x * bm.Lam[0] + bm.K + 1j * w * bm.D - w * w * bm.J
+    tau = bm.chain.B_act @ q
+    assert np.linalg.norm(M @ th - tau) <= 1e-9 * np.linalg.norm(tau)
+    assert s.mean_cost > 0 and 1.0 < w < 1000.0
+    eps = s.one_minus_beta / s.beta
+    lam_o = s.lam / s.beta
+    assert _nullspace_lambda(bm, "power", [w], eps)[0] == pytest.approx(lam_o, rel=1e-8)
+    if n == 50:  # no swept frequency is better, including the low-frequency end
+        lam = _nullspace_lambda(bm, "power", np.geomspace(0.05, 2000.0, 60), eps)
+        assert np.min(lam) >= lam_o * (1 - 1e-9)
