@@ -404,12 +404,23 @@ class _Grid:
         self.s_scale = np.max(np.abs(self.s), axis=1)
         self._mu_amp = None
 
+    def _z_extremes(self) -> np.ndarray:
+        """Smallest and largest eigenvalues of Z (= of Yt) per grid point, shape (N, 2)."""
+        if self._mu_amp is None:
+            wz = np.linalg.eigvalsh(self.Z)
+            self._mu_amp = np.stack([wz[:, 0], wz[:, -1]], axis=1)
+        return self._mu_amp
+
     @property
     def mu_amp(self) -> np.ndarray:
         """Amplitude-only problem (eps -> infinity): least ||theta_hat||^2 at w is 1 / mu_amp(w)."""
-        if self._mu_amp is None:
-            self._mu_amp = np.linalg.eigvalsh(self.Z)[:, -1]
-        return self._mu_amp
+        return self._z_extremes()[:, 1]
+
+    def infeasible(self, idx: np.ndarray) -> np.ndarray:
+        """Lemma 2's feasibility test at grid indices: Y has no eigenvalue above its rounding level
+        (the test :func:`lemma2` applies), so lambda = +inf for every eps."""
+        ze = self._z_extremes()[idx]
+        return ze[:, 1] <= 1e3 * np.finfo(float).eps * np.max(np.abs(ze), axis=1)
 
     def merged(self, other: _Grid) -> tuple[_Grid, np.ndarray]:
         """The union of two grids (sorted by omega, duplicates dropped) and the index map into
@@ -449,11 +460,18 @@ class _Grid:
         lambda_o is the smallest real generalized eigenvalue of positive type (q*Yq > 0); the
         candidate is verified by the semidefiniteness of X - lambda_o Y, and a failure is settled
         by the general :func:`lemma2`."""
+        out = np.full(idx.shape[0], np.nan)
+        inf_ = self.infeasible(idx)
+        if inf_.any():  # settle the infeasible points here (lemma2 would raise for each of them)
+            res = np.full(idx.shape[0], np.inf)
+            ok = np.flatnonzero(~inf_)
+            if ok.size:
+                res[ok] = self._lam_indefinite(idx[ok], d[ok])
+            return res
         Z = self.Z[idx]
         Dm = np.zeros_like(Z)
         k = np.arange(Z.shape[1])
         Dm[:, k, k] = d
-        out = np.full(idx.shape[0], np.nan)
         try:
             lam_k, V = np.linalg.eig(np.linalg.solve(Z, Dm))
         except np.linalg.LinAlgError:
