@@ -24,6 +24,13 @@ For a bilinear model (eq. 3) at a nominal posture with v_o = v_x e_1 and a Table
   beta)) (beta sits within 1e-4..1e-6 of 1, DESIGN.md section 5), keeping the feasible side of
   the bracket, so a jump of the optimum to another branch is never taken.
 
+Numerics: the sweep and the refinement never form P, X, Y in the q coordinates. They work in an
+orthonormal basis W(w) of the reachable link-angle subspace {theta : Nc^T M(w) theta = 0}
+(:meth:`GaitProblem.whitened`), where ||theta_hat||^2 = |c|^2 and the pair is congruent to (X, Y).
+For spring-free bodies (the straight chain, K = 0) P is badly conditioned at low w (cond ~ 1e9
+at 0.05 rad/s for 50 links) and P*QP there spans ~1e19 in magnitude: its small eigenvalues are
+rounding noise, and whitening them with R^-1 (P = QR) produced spurious feasible zero-cost gaits.
+
 Conventions (DESIGN.md section 2): z* Pi z = 2 x time average, so mean_cost = z* Pi_o z / 2.
 """
 
@@ -1000,7 +1007,7 @@ def solve_gait(model, cost: str | Cost, *, amplitude_bound: float | None = 10.0,
     t0 = time.perf_counter()
     prob = GaitProblem(bm, cost, symmetric=symmetric)
     sol = _Solver(prob, omega_range, grid_points, omega_rtol)
-    for attempt in range(4):
+    for _attempt in range(4):
         if amplitude_bound is None:
             eps = 0.0
             p, lam_g = sol.at(0.0)
