@@ -176,15 +176,22 @@ def bilinearize(posture: NominalPosture, *, radius: float = 0.1, points: int = 1
     Lam = np.transpose(dE, (2, 1, 0))  # Lam[i][:, k] = d(E e_i)/d theta_k
     dC = np.imag(C_mat(pert)) / _CS_STEP  # (k, i, j)
     C1 = np.transpose(dC, (1, 2, 0))
-    # Second-order Taylor coefficients: c2(d) = 1/2 d^T Hess d; C2 is the symmetric form.
-    iu, ju = np.triu_indices(n, k=1)
-    dirs = np.concatenate([eye, eye[iu] + eye[ju]], axis=0)
-    c2 = taylor_coefficient(C_mat, eta, dirs, 2, radius=radius, points=points)  # (Q, 2, 2)
-    diag = c2[:n]  # c2(e_k) = C2[k, k]
+    # Second-order Taylor coefficients: c2(d) = d^T C2 d with C2 the symmetric form (half-Hessian).
+    # Diagonal first (directions e_k); then probe with random directions whether the off-diagonal
+    # part vanishes (each link's drag depends on its own angle only), and compute the pairs
+    # e_k + e_l only when it does not: O(n) instead of O(n^2) evaluations for the chain.
+    diag = taylor_coefficient(C_mat, eta, eye, 2, radius=radius, points=points)  # (n, 2, 2) = C2[k, k]
     C2 = np.zeros((2, 2, n, n))
     C2[:, :, np.arange(n), np.arange(n)] = np.transpose(diag, (1, 2, 0))
-    off = 0.5 * (c2[n:] - diag[iu] - diag[ju])  # C2[k, l] = C2[l, k]
-    C2[:, :, iu, ju] = np.transpose(off, (1, 2, 0))
-    C2[:, :, ju, iu] = np.transpose(off, (1, 2, 0))
+    probes = np.random.default_rng(0).standard_normal((4, n)) / np.sqrt(n)
+    c2p = taylor_coefficient(C_mat, eta, probes, 2, radius=radius, points=points)
+    pred = np.einsum("qk,kij,qk->qij", probes, diag, probes)
+    scale = np.abs(diag).max() + np.finfo(float).tiny
+    if np.abs(c2p - pred).max() > 1e-10 * scale:
+        iu, ju = np.triu_indices(n, k=1)
+        c2 = taylor_coefficient(C_mat, eta, eye[iu] + eye[ju], 2, radius=radius, points=points)
+        off = 0.5 * (c2 - diag[iu] - diag[ju])  # C2[k, l] = C2[l, k]
+        C2[:, :, iu, ju] = np.transpose(off, (1, 2, 0))
+        C2[:, :, ju, iu] = np.transpose(off, (1, 2, 0))
     return BilinearModel(chain=chain, eta=eta.copy(), v_o=v_o.copy(), mass=chain.mass, J=J, D=D, K=K, E0=E0,
                          Lam=Lam, C0=C0, C1=C1, C2=C2, _Jinv=np.linalg.inv(J))
