@@ -223,10 +223,7 @@ def build_model(cfg: SwimmerConfig) -> SwimmerModel:
     ff_peak = np.full(n_act, np.nan)
     servo_range = np.full(n_act, np.nan)
     if need_gait:
-        try:
-            from swimenv.gait import solve_gait
-        except ImportError:  # package __init__ not exporting it (yet)
-            from swimenv.gait.solver import solve_gait
+        from swimenv.gait import solve_gait
 
         try:
             gait = solve_gait(posture, cfg.cost, amplitude_bound=10.0)
