@@ -23,7 +23,7 @@ from swimenv.model.body import BodyParams, parse_actuated
 from swimenv.model.chain import Chain
 from swimenv.model.posture import make_posture
 
-__all__ = ["SwimmerConfig", "SwimmerModel", "SwimmerCore", "build_model", "DEFAULT_CONTROL_DT",
+__all__ = ["SwimmerConfig", "SwimmerModel", "SwimmerCore", "CoreProperties", "build_model", "DEFAULT_CONTROL_DT",
            "MAX_RK4_STEP", "OBS_NAMES"]
 
 # Defaults per action mode, chosen from benchmarks/control_period_study.py (README): a torque held
@@ -588,3 +588,29 @@ class SwimmerCore:
         obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         hi = self.obs_high
         return np.clip(obs.astype(np.float32), -hi, hi)
+
+
+class CoreProperties:
+    """Read-only views of a :class:`SwimmerCore` shared by the single and the vector env."""
+
+    core: SwimmerCore
+
+    @property
+    def model(self) -> SwimmerModel:
+        """The derived model (posture, chain, gait solution, c_ref, limits); see :class:`SwimmerModel`."""
+        return self.core.model
+
+    @property
+    def torque_limits(self) -> np.ndarray:
+        """Per actuated joint torque limits (N m) that scale a torque action of +-1."""
+        return self.core.limits.copy()
+
+    @property
+    def servo_range(self) -> np.ndarray:
+        """Per actuated joint set-point range (rad) that scales a servo action of +-1."""
+        return self.core.servo_range.copy()
+
+    @property
+    def dt(self) -> float:
+        """Control period (s)."""
+        return self.core.dt

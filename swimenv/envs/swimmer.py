@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from swimenv.envs.core import SwimmerConfig, SwimmerCore
+from swimenv.envs.core import CoreProperties, SwimmerConfig, SwimmerCore
 from swimenv.envs.render import RENDER_MODES, SwimmerRenderer
 
 __all__ = ["SwimmerEnv", "validate_actions"]
@@ -36,7 +36,7 @@ def _scalar_info(info: dict, i: int) -> dict[str, Any]:
     return out
 
 
-class SwimmerEnv(gym.Env[np.ndarray, np.ndarray]):
+class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     r"""
     ## Description
 
@@ -211,26 +211,6 @@ class SwimmerEnv(gym.Env[np.ndarray, np.ndarray]):
         self._needs_reset = True
 
     # ----------------------------------------------------------------- properties for experts / evaluation
-    @property
-    def model(self):
-        """The derived model (posture, chain, gait solution, c_ref, limits); see :class:`SwimmerModel`."""
-        return self.core.model
-
-    @property
-    def torque_limits(self) -> np.ndarray:
-        """Per actuated joint torque limits (N m) that scale a torque action of +-1."""
-        return self.core.limits.copy()
-
-    @property
-    def servo_range(self) -> np.ndarray:
-        """Per actuated joint set-point range (rad) that scales a servo action of +-1."""
-        return self.core.servo_range.copy()
-
-    @property
-    def dt(self) -> float:
-        """Control period (s)."""
-        return self.core.dt
-
     @property
     def time(self) -> float:
         """Simulated time since the reset (s)."""

@@ -23,7 +23,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from swimenv.envs.core import SwimmerConfig, SwimmerCore
+from swimenv.envs.core import CoreProperties, SwimmerConfig, SwimmerCore
 from swimenv.envs.render import SwimmerRenderer
 from swimenv.envs.swimmer import validate_actions
 
@@ -32,7 +32,7 @@ __all__ = ["SwimmerVectorEnv"]
 _INFO_KEYS = ("cost_rate", "v_x", "v_y", "power", "positive_power", "distance", "heading", "diverged", "time")
 
 
-class SwimmerVectorEnv(VectorEnv):
+class SwimmerVectorEnv(CoreProperties, VectorEnv):
     """N swimmers as one batched computation; see :class:`~swimenv.envs.swimmer.SwimmerEnv`.
 
     :param num_envs: number of bodies N.
@@ -67,23 +67,6 @@ class SwimmerVectorEnv(VectorEnv):
         self._from_rest = False
         self._renderer: SwimmerRenderer | None = None
         self._all_true = np.ones(self.num_envs, dtype=bool)
-
-    # ----------------------------------------------------------------- properties
-    @property
-    def model(self):
-        return self.core.model
-
-    @property
-    def torque_limits(self) -> np.ndarray:
-        return self.core.limits.copy()
-
-    @property
-    def servo_range(self) -> np.ndarray:
-        return self.core.servo_range.copy()
-
-    @property
-    def dt(self) -> float:
-        return self.core.dt
 
     # ----------------------------------------------------------------- seeding
     def _seed_rngs(self, seed, idx: np.ndarray) -> None:

@@ -181,6 +181,16 @@ class Chain:
         Inputs are not validated here (this is the hot path); use :meth:`check_state` at a
         boundary. Shapes: theta, dtheta (N, n), v (N, 2), u (N, n_actuated) or None.
         """
+        rhs, f = self.applied_torque(theta, dtheta, v, u)
+        ddtheta = np.linalg.solve(self.mass_matrix(theta), rhs[..., None])[..., 0]
+        dv = -f.on_v / self.mass
+        return ddtheta, dv
+
+    def applied_torque(self, theta, dtheta, v, u=None) -> tuple[np.ndarray, FluidForces]:
+        """Everything in eq. (1), first row, but the inertia: B u - G theta_dot^2 - d - k - R^T Gamma (...).
+
+        Returns the (N, n) generalized torque that J_theta theta_ddot must equal, and the fluid forces.
+        """
         f = self.fluid(theta, dtheta, v)
         rhs = -self.coriolis(theta, dtheta) - f.on_theta
         if self.body.joint_stiffness.any():
@@ -189,9 +199,7 @@ class Chain:
             rhs = rhs - self.damping_torque(dtheta)
         if u is not None:
             rhs = rhs + self.joint_torque(u)
-        ddtheta = np.linalg.solve(self.mass_matrix(theta), rhs[..., None])[..., 0]
-        dv = -f.on_v / self.mass
-        return ddtheta, dv
+        return rhs, f
 
     def inverse_dynamics(self, theta, dtheta, ddtheta, v) -> tuple[np.ndarray, np.ndarray]:
         """Torques that realise a prescribed motion: the left side of eq. (1), first row.
@@ -201,12 +209,7 @@ class Chain:
         best produce them, u = pinv(B_a) tau (exact when tau lies in the range of B_a, e.g. for a
         mirror-symmetric gait with all joints actuated).
         """
-        f = self.fluid(theta, dtheta, v)
-        tau = np.einsum("bij,bj->bi", self.mass_matrix(theta), ddtheta) + self.coriolis(theta, dtheta) + f.on_theta
-        if self.body.joint_stiffness.any():
-            tau = tau + self.spring_torque(theta)
-        if self.body.joint_damping.any():
-            tau = tau + self.damping_torque(dtheta)
+        tau = np.einsum("bij,bj->bi", self.mass_matrix(theta), ddtheta) - self.applied_torque(theta, dtheta, v)[0]
         u = tau @ self.B_act_pinv.T
         return tau, u
 

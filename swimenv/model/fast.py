@@ -87,12 +87,5 @@ def solve_mass_matrix(chain: Chain, theta: np.ndarray, rhs: np.ndarray) -> np.nd
 
 def accelerations_fast(chain: Chain, theta, dtheta, v, u=None) -> tuple[np.ndarray, np.ndarray]:
     """Same as :meth:`Chain.accelerations` (eq. 1), with the theta_ddot solve done in O(n)."""
-    f = chain.fluid(theta, dtheta, v)
-    rhs = -chain.coriolis(theta, dtheta) - f.on_theta
-    if chain.body.joint_stiffness.any():
-        rhs = rhs - chain.spring_torque(theta)
-    if chain.body.joint_damping.any():
-        rhs = rhs - chain.damping_torque(dtheta)
-    if u is not None:
-        rhs = rhs + chain.joint_torque(u)
+    rhs, f = chain.applied_torque(theta, dtheta, v, u)
     return solve_mass_matrix(chain, theta, rhs), -f.on_v / chain.mass
