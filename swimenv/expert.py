@@ -20,8 +20,9 @@ the link angles from the joint angles and the heading) and keeps its own clock, 
 ``episode_start``.
 
 The *speed-matched* expert (``matched=True``) scales the gait amplitude by one scalar, found
-by root-finding the enforced-gait speed of the nonlinear body (eq. 1), so that the body swims at
-the target speed (the paper's gait makes only ~ -70 mm/s there).
+by root-finding the enforced-gait speed of the env's body (eq. 1 for the nonlinear env, eq. 3
+for the bilinear one), so that the body swims at the target speed (the paper's gait makes only
+~ -70 mm/s on the nonlinear body; on the bilinear body the scale is ~1).
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ class ExpertPolicy:
     """Feedforward + PD tracking of the optimal gait, as a policy over an env's observations.
 
     :param core: the env's :class:`~swimenv.envs.core.SwimmerCore` (use :meth:`from_env`).
-    :param matched: scale the gait amplitude so that the nonlinear body reaches the target speed.
+    :param matched: scale the gait amplitude so that the env's body (nonlinear or bilinear) reaches the target speed.
     :param kp: joint PD stiffness (N m/rad).
     :param kd: joint PD damping (N m s/rad).
     :param ramp_periods: start-up ramp of the gait amplitude, in periods.
@@ -95,8 +96,9 @@ class ExpertPolicy:
             scale = 1.0
             if matched:
                 try:
-                    scale = speed_matched_scale(self.chain, m.posture.eta, gait.theta_phasor, gait.omega,
-                                                self.cfg.target_speed)
+                    scale = speed_matched_scale(
+                        self.chain, m.posture.eta, gait.theta_phasor, gait.omega, self.cfg.target_speed,
+                        model=m.bilinear if self.cfg.dynamics == "bilinear" else None)
                     self.reached_target = True
                 except SpeedUnreachableError as exc:
                     if not best_effort:

@@ -94,16 +94,20 @@ class SpeedUnreachableError(ValueError):
         self.best_speed = best_speed
 
 
-def enforced_speed(chain: Chain, eta, theta_hat, omega: float, scale: float) -> float:
-    """Mean v_x (m/s) of the enforced gait ``scale * theta_hat`` on the nonlinear body (eq. 1)."""
+def enforced_speed(chain: Chain, eta, theta_hat, omega: float, scale: float, terms=None) -> float:
+    """Mean v_x (m/s) of the enforced gait ``scale * theta_hat``: on the nonlinear body (eq. 1), or
+    with ``terms=BilinearModel.velocity_terms`` on the bilinear one (eq. 3)."""
     res = enforced_gait(chain, np.asarray(eta, dtype=float), scale * np.asarray(theta_hat, dtype=complex), omega,
-                        periods=1, steps_per_period=600)
+                        periods=1, steps_per_period=600, terms=terms)
     return float(res.periodic_mean_velocity[0])
 
 
 def speed_matched_scale(chain: Chain, eta, theta_hat, omega: float, target_speed: float, *,
-                        max_scale: float = 4.0, xtol: float = 1e-6) -> float:
-    """Amplitude scale a such that the enforced gait a * theta_hat swims at ``target_speed`` (eq. 1).
+                        max_scale: float = 4.0, xtol: float = 1e-6, model: BilinearModel | None = None) -> float:
+    """Amplitude scale a such that the enforced gait a * theta_hat swims at ``target_speed``.
+
+    The speed is that of the nonlinear body (eq. 1), or of the bilinear one (eq. 3) when
+    ``model`` is given.
 
     The speed of the enforced gait on the nonlinear body is not monotonic in the amplitude: it
     grows like a^2 for small a, peaks, and falls again (large strokes fold the arms back). We
@@ -119,7 +123,8 @@ def speed_matched_scale(chain: Chain, eta, theta_hat, omega: float, target_speed
     sign = np.sign(target_speed)
 
     def along(a: float) -> float:  # speed in the target direction
-        return sign * enforced_speed(chain, eta, theta_hat, omega, a)
+        return sign * enforced_speed(chain, eta, theta_hat, omega, a,
+                                     terms=None if model is None else model.velocity_terms)
 
     grid = np.linspace(0.0, max_scale, 25)[1:]
     speeds = np.array([along(a) for a in grid])
@@ -129,7 +134,7 @@ def speed_matched_scale(chain: Chain, eta, theta_hat, omega: float, target_speed
     if speeds[k] < goal:
         raise SpeedUnreachableError(
             f"no amplitude scale in (0, {max_scale}] of this gait reaches target_speed = {target_speed} m/s on the "
-            f"nonlinear body: the fastest is {best_speed:.4g} m/s at scale {best_scale:.3g}",
+            f"{'bilinear' if model is not None else 'nonlinear'} body: the fastest is {best_speed:.4g} m/s at scale {best_scale:.3g}",
             best_scale, best_speed)
     j = int(np.argmax(speeds >= goal))  # first grid scale at or past the target
     lo = 0.0 if j == 0 else float(grid[j - 1])

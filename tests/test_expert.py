@@ -65,6 +65,13 @@ def test_speed_matched_expert_reaches_the_target():
     assert vx == pytest.approx(-0.1, rel=0.05)
 
 
+def test_speed_matched_on_the_bilinear_body_barely_rescales():
+    # the bilinear body already swims at the target with the solver's gait (-100.4 mm/s enforced)
+    env = gym.make("swimenv/Jellyfish-v0", dynamics="bilinear", episode_seconds=0.1)
+    pol = ExpertPolicy.from_env(env, matched=True)
+    assert pol.reached_target and pol.scale == pytest.approx(1.0, abs=0.01)
+
+
 def test_speed_matched_power_gait_is_unreachable_and_says_so():
     # the nonlinear body's enforced-gait speed peaks near -87 mm/s as the amplitude grows
     env = gym.make("swimenv/Jellyfish-v0", episode_seconds=0.1)
