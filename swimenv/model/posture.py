@@ -105,9 +105,12 @@ def nominal_posture(eta, speed: float, body: BodyParams | None = None, *, name: 
     k[~straight] = w[~straight] / phi[~straight]
     if np.any(k < -1e-12 * (np.max(np.abs(k)) + 1e-300)):
         bad = (np.flatnonzero(k < 0) + 1).tolist()
+        hint = (" Try the opposite swimming direction." if len(bad) == body.n_joints else
+                " (The U posture with the paper's 0.068 rad end angle admits positive springs only for "
+                "n <= 3 and 18 <= n <= 60 links (larger n not checked).)" if name == "u" else "")
         raise PostureError(
             f"no positive joint stiffness holds this posture at v_x = {speed} m/s: joints {bad} (1-based) "
-            f"would need negative K_J (min {k.min():.3g} N m/rad). Try the opposite swimming direction."
+            f"would need negative K_J (min {k.min():.3g} N m/rad).{hint}"
         )
     k = np.maximum(k, 0.0)
     held = body.with_(joint_stiffness=k)
