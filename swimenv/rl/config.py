@@ -18,8 +18,9 @@ Keys that rl-zoo handles itself (``n_timesteps``, ``policy``, ``n_envs``, ``norm
 algorithm's constructor, exactly as in rl-zoo. YAML anchors / merge keys (``<<: *defaults``) work.
 
 rl-zoo has one entry per env id. We need one per env id *and* mode, so an entry may also be keyed
-``<env id>:<mode>`` (e.g. ``swimenv/Jellyfish-v0:servo``); :func:`load_hyperparams` looks up
-``id:mode`` first and falls back to ``id``. The plain-id entries are the torque-mode agents and
+``<env id>:<mode>`` (e.g. ``swimenv/Jellyfish-v0:servo``), or ``<env id>:<mode>:<cost>`` for
+settings that depend on the Table I cost (e.g. ``swimenv/Jellyfish-v0:servo:bending_rate``);
+:func:`load_hyperparams` looks up ``id:mode:cost``, then ``id:mode``, then ``id``. The plain-id entries are the torque-mode agents and
 can be used by rl-zoo unchanged (``python -m rl_zoo3.train --algo ppo --env swimenv/Jellyfish-v0
 --gym-packages swimenv --conf-file baselines/ppo.yml``).
 
@@ -296,8 +297,16 @@ def entry_to_hyperparams(key: str, entry: dict) -> Hyperparams:
 
 
 def load_hyperparams(env_id: str, mode: str | None = None, path: str | os.PathLike | None = None,
-                     algo: str = "ppo") -> Hyperparams:
-    """The entry for ``env_id:mode`` (or ``env_id``) in ``path`` (default ``baselines/<algo>.yml``)."""
+                     algo: str = "ppo", cost: str | None = None) -> Hyperparams:
+    """The entry for ``env_id:mode:cost``, ``env_id:mode`` or ``env_id`` (the first that exists) in
+    ``path`` (default ``baselines/<algo>.yml``).
+
+    :param env_id: Gymnasium id.
+    :param mode: action mode of the agent (``torque`` | ``servo`` | ``residual``), or None.
+    :param path: the YAML file.
+    :param algo: algorithm name, for the default file.
+    :param cost: Table I cost name, or None (a cost-keyed entry needs ``mode`` too).
+    """
     import yaml
 
     path = Path(path) if path is not None else default_config_path(algo)
@@ -308,7 +317,7 @@ def load_hyperparams(env_id: str, mode: str | None = None, path: str | os.PathLi
         raise ValueError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping of env ids to hyperparameters")
-    keys = ([f"{env_id}:{mode}"] if mode else []) + [env_id]
+    keys = ([f"{env_id}:{mode}:{cost}"] if mode and cost else []) + ([f"{env_id}:{mode}"] if mode else []) + [env_id]
     for key in keys:
         if key in data:
             return entry_to_hyperparams(key, data[key])

@@ -353,8 +353,9 @@ def _truncate_csv(path: Path, max_timesteps: int) -> None:
 # ---------------------------------------------------------------------------- training
 def resolve_hyperparams(env_id: str, mode: str, *, algo: str = "ppo", config: str | None = None,
                         timesteps: int | None = None, n_envs: int | None = None,
-                        overrides: dict | None = None) -> Hyperparams:
-    hp = load_hyperparams(env_id, mode, config, algo)
+                        overrides: dict | None = None, cost: str | None = None) -> Hyperparams:
+    """The YAML entry for ``env_id`` / ``mode`` / ``cost`` (see :func:`load_hyperparams`) with overrides."""
+    hp = load_hyperparams(env_id, mode, config, algo, cost=cost)
     ch: dict[str, Any] = dict(overrides or {})
     if timesteps is not None:
         ch["n_timesteps"] = int(timesteps)
@@ -390,7 +391,7 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     if algo not in ("ppo",):
         raise ValueError(f"--algo must be ppo, got {algo!r}")
     hp = resolve_hyperparams(env_id, mode, algo=algo, config=config, timesteps=timesteps, n_envs=n_envs,
-                             overrides=hyper_overrides)
+                             overrides=hyper_overrides, cost=cost)
     if hp.n_timesteps < 1:
         raise ValueError(f"--timesteps must be >= 1, got {hp.n_timesteps}")
     env_kwargs = {**hp.env_kwargs, **mode_env_kwargs(mode)}
