@@ -57,8 +57,10 @@ class Config:
     quick: bool = False
     """small budget, one seed: a < 10 min smoke run into out/quick"""
     seeds: tuple[int, ...] = (0, 1, 2)
-    timesteps: int = 1_500_000
-    """env steps per training"""
+    timesteps: int = 2_000_000
+    """env steps per training of the Jellyfish / power cells (the three agents)"""
+    stage2_timesteps: int = 1_500_000
+    """env steps per training of the bending_rate / torque_rate / Leech cells (0: ``timesteps``)"""
     eval_freq: int = 50_000
     """learning-curve evaluation every N steps"""
     eval_episodes_curve: int = 4
@@ -82,6 +84,7 @@ class Config:
         if self.quick:
             self.seeds = (0,)
             self.timesteps = min(self.timesteps, 60_000)
+            self.stage2_timesteps = min(self.stage2_timesteps or self.timesteps, 60_000)
             self.eval_freq = min(self.eval_freq, 20_000)
             self.save_freq = min(self.save_freq, 20_000)
             self.eval_episodes = min(self.eval_episodes, 4)
@@ -138,6 +141,13 @@ def stage1() -> list[Cell]:
 def stage2(best: str) -> list[Cell]:
     return [Cell(JELLY, "bending_rate", "nonlinear", best), Cell(JELLY, "torque_rate", "nonlinear", best),
             Cell(LEECH, "power", "nonlinear", best)]
+
+
+def budget(cfg: Config, cell: Cell) -> int:
+    """Env steps per training of ``cell``: ``timesteps`` for Jellyfish / power, else ``stage2_timesteps``."""
+    if cell.env_id == JELLY and cell.cost == "power":
+        return cfg.timesteps
+    return cfg.stage2_timesteps or cfg.timesteps
 
 
 def expert_groups(cells: list[Cell]) -> list[tuple[str, str, str]]:
@@ -218,7 +228,7 @@ def cell_done(cfg: Config, cell: Cell, seed: int) -> bool:
     if not (d / "evaluation.json").exists() or not (d / "result.json").exists():
         return False
     res = json.loads((d / "result.json").read_text())
-    return res["num_timesteps"] >= cfg.timesteps
+    return res["num_timesteps"] >= budget(cfg, cell)
 
 
 def expert_done(cfg: Config, group) -> bool:
@@ -228,7 +238,7 @@ def expert_done(cfg: Config, group) -> bool:
 
 def train_job(cfg: Config, cell: Cell, seed: int) -> dict:
     return {"kind": "train", "dir": str(cell.dir(Path(cfg.runs), seed)), "env_id": cell.env_id, "cost": cell.cost,
-            "dynamics": cell.dynamics, "mode": cell.agent, "seed": seed, "timesteps": cfg.timesteps,
+            "dynamics": cell.dynamics, "mode": cell.agent, "seed": seed, "timesteps": budget(cfg, cell),
             "n_envs": cfg.n_envs, "config": cfg.config, "eval_freq": cfg.eval_freq, "save_freq": cfg.save_freq,
             "eval_episodes_curve": cfg.eval_episodes_curve, "episodes": cfg.eval_episodes}
 
@@ -409,7 +419,9 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
             w.writerow({k: ("" if r.get(k) is None else r[k]) for k in CSV_COLS})
     unit = {"power": ("mW", 1e3), "bending_rate": ("rad²/s²", 1.0), "torque_rate": ("(µN·m)²/s²", 1e12)}
     lines = [f"# PPO vs the optimal gait ({'quick' if cfg.quick else 'full'} run)", "",
-             f"Seeds {list(cfg.seeds)}, {cfg.timesteps:,} env steps per training, {cfg.eval_episodes} evaluation "
+             f"Seeds {list(cfg.seeds)}; budget {cfg.timesteps:,} env steps per training for Jellyfish / power, "
+             f"{cfg.stage2_timesteps or cfg.timesteps:,} for the other cells (`steps` gives what each got); "
+             f"{cfg.eval_episodes} evaluation "
              "episodes per policy; metrics after a 0.5 s start-up transient. Ratios are PPO / expert (the "
              "paper's gait, tracked) and PPO / speed-matched expert; sd over seeds for PPO, over episodes for "
              "the experts. `sim` = cosine similarity of the complex joint-angle profile to the expert's; "
