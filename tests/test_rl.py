@@ -58,6 +58,42 @@ def test_config_entries_follow_rl_zoo_format():
         load_hyperparams("NoSuchEnv-v0", "torque")
 
 
+def test_config_cost_keyed_entry_is_looked_up_before_the_mode_entry(tmp_path):
+    # the shipped file: rate costs start with less exploration noise, power falls back to id:mode
+    rate = load_hyperparams(ENV, "servo", cost="bending_rate")
+    assert rate.key == f"{ENV}:servo:bending_rate"
+    assert rate.resolved_policy_kwargs()["log_std_init"] == pytest.approx(-5.0)
+    assert rate.env_kwargs["action_mode"] == "servo"  # merged from the servo entry
+    power = load_hyperparams(ENV, "servo", cost="power")
+    assert power.key == f"{ENV}:servo"
+    assert power.resolved_policy_kwargs()["log_std_init"] == pytest.approx(-3.5)
+    # a cost alone (no mode) never picks a cost-keyed entry
+    assert load_hyperparams(ENV, None, cost="bending_rate").key == ENV
+    # the order id:mode:cost > id:mode > id, on a file of our own
+    cfg = tmp_path / "ppo.yml"
+    cfg.write_text("E-v0:\n  n_timesteps: 1\nE-v0:servo:\n  n_timesteps: 2\n"
+                   "E-v0:servo:power:\n  n_timesteps: 3\n")
+    assert load_hyperparams("E-v0", "servo", cfg, cost="power").n_timesteps == 3
+    assert load_hyperparams("E-v0", "servo", cfg, cost="torque_rate").n_timesteps == 2
+    assert load_hyperparams("E-v0", "torque", cfg, cost="power").n_timesteps == 1
+
+
+def test_experiment_budgets_per_cell():
+    sys.path.insert(0, str(REPO / "experiments"))
+    try:
+        import rl_vs_expert as rx
+    finally:
+        sys.path.pop(0)
+    cfg = rx.parse_args(["--timesteps", "2000", "--stage2-timesteps", "1000"])
+    assert [rx.budget(cfg, c) for c in rx.stage1()] == [2000] * 6
+    assert [rx.budget(cfg, c) for c in rx.stage2("servo")] == [1000] * 3
+    assert rx.train_job(cfg, rx.stage2("servo")[0], 0)["timesteps"] == 1000
+    same = rx.parse_args(["--timesteps", "2000", "--stage2-timesteps", "0"])  # 0: the stage-1 budget
+    assert {rx.budget(same, c) for c in rx.stage2("servo")} == {2000}
+    quick = rx.parse_args(["--quick"])
+    assert max(rx.budget(quick, c) for c in rx.stage1() + rx.stage2("servo")) <= 60_000
+
+
 def test_config_parses_zoo_strings_and_schedules():
     hp = entry_to_hyperparams("X-v0", {
         "n_timesteps": "1e5", "normalize": "{'norm_obs': True, 'norm_reward': False}",
