@@ -12,7 +12,8 @@ Cells (each over ``seeds``, against the expert and the speed-matched expert):
   ``residual``) on ``bilinear`` and ``nonlinear`` dynamics;
 * ``bending_rate`` and ``torque_rate`` on Jellyfish, and ``power`` on ``swimenv/Leech-v0``: the best
   agent of the Jellyfish / power / nonlinear cell (highest success rate, then lowest mean cost;
-  ``--best-agent`` fixes it instead), nonlinear dynamics.
+  ``--best-agent`` fixes it instead), nonlinear dynamics. Cells of another agent that an earlier
+  sitting trained there stay in the table as extra rows (with the steps they got).
 
 Every training is ``swimenv.rl.train.train`` into ``runs/<env>/<cost>/<dynamics>/<mode>/seed<k>``
 followed by an evaluation (``evaluation.json``); experts are evaluated once per
@@ -559,6 +560,15 @@ def choose_best(cfg: Config) -> str | None:
     return min(scores, key=scores.get)
 
 
+def earlier_cells(cfg: Config, best: str) -> list[Cell]:
+    """Stage-2 cells of agents other than ``best`` that an earlier sitting trained (kept as extra
+    table rows, with the steps they got, so that a change of the best agent loses no result)."""
+    runs = Path(cfg.runs)
+    return [Cell(c.env_id, c.cost, c.dynamics, a) for c in stage2(best) for a in AGENTS
+            if a != best and any((Cell(c.env_id, c.cost, c.dynamics, a).dir(runs, s) / "evaluation.json").exists()
+                                 for s in cfg.seeds)]
+
+
 def main(argv=None) -> int:
     cfg = parse_args(argv)
     runs, out = Path(cfg.runs), Path(cfg.out)
@@ -592,7 +602,7 @@ def main(argv=None) -> int:
         if sched.failed:
             print(f"{len(sched.failed)} job(s) failed; rerun to retry them", flush=True)
     best = choose_best(cfg) or "servo"
-    cells = s1 + stage2(best)
+    cells = s1 + stage2(best) + earlier_cells(cfg, best)
     rows = collect(cfg, cells)
     write_tables(cfg, rows)
     plot(cfg, cells, rows)
