@@ -94,6 +94,21 @@ def test_experiment_budgets_per_cell():
     assert max(rx.budget(quick, c) for c in rx.stage1() + rx.stage2("servo")) <= 60_000
 
 
+def test_experiment_keeps_an_earlier_agents_stage2_cells(tmp_path):
+    sys.path.insert(0, str(REPO / "experiments"))
+    try:
+        import rl_vs_expert as rx
+    finally:
+        sys.path.pop(0)
+    cfg = rx.parse_args(["--runs", str(tmp_path)])
+    assert rx.earlier_cells(cfg, "servo") == []
+    old = rx.Cell("swimenv/Jellyfish-v0", "bending_rate", "nonlinear", "residual")
+    old.dir(tmp_path, 1).mkdir(parents=True)
+    (old.dir(tmp_path, 1) / "evaluation.json").write_text("{}")
+    assert rx.earlier_cells(cfg, "servo") == [old]
+    assert rx.earlier_cells(cfg, "residual") == []  # the best agent's own cells are not extra
+
+
 def test_config_parses_zoo_strings_and_schedules():
     hp = entry_to_hyperparams("X-v0", {
         "n_timesteps": "1e5", "normalize": "{'norm_obs': True, 'norm_reward': False}",
