@@ -86,7 +86,8 @@ swimenv/Leech-v0:residual:
 # sittings saw no gradient and drifted away from the expert (bending rate 37 x the expert's after
 # 600k steps). gSDE does not help: on this body its noise is as white as the Gaussian (step-change
 # sd / sd = 1.38 vs 1.41). So the rate-cost agents start with sd e^-5 = 0.0067 (servo: +2.5 x the
-# optimal bending rate; residual: +1.4 x); PPO learns log_std, so it can widen it.
+# optimal bending rate: 3.8 x (servo) and 3.5 x (residual) the optimum, no step at the floor);
+# PPO learns log_std, so it can widen it.
 swimenv/Jellyfish-v0:servo:bending_rate: &servo_rate
   <<: *servo
   policy_kwargs: "dict(log_std_init=-5.0, activation_fn=nn.Tanh, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
