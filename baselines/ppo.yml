@@ -85,9 +85,9 @@ swimenv/Leech-v0:residual:
 # (log_std_init -2) -> 369 x with 99% of the steps at the floor: the residual agents of the first
 # sittings saw no gradient and drifted away from the expert (bending rate 37 x the expert's after
 # 600k steps). gSDE does not help: on this body its noise is as white as the Gaussian (step-change
-# sd / sd = 1.38 vs 1.41). So the rate-cost agents start with sd e^-5 = 0.0067 (servo: +2.5 x the
-# optimal bending rate: 3.8 x (servo) and 3.5 x (residual) the optimum, no step at the floor);
-# PPO learns log_std, so it can widen it.
+# sd / sd = 1.38 vs 1.41). So the rate-cost agents start with sd e^-5 = 0.0067 (expert + this
+# noise: 3.8 x (servo) and 3.5 x (residual) the optimal bending rate, no step at the floor);
+# PPO learns log_std, so it can widen it. Output: docs/exploration_noise_study.txt.
 swimenv/Jellyfish-v0:servo:bending_rate: &servo_rate
   <<: *servo
   policy_kwargs: "dict(log_std_init=-5.0, activation_fn=nn.Tanh, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
