@@ -75,44 +75,17 @@ swimenv/Leech-v0:servo:
 swimenv/Leech-v0:residual:
   <<: *residual
 
-# Rate costs: entries keyed "<id>:<mode>:<cost>" (looked up before "<id>:<mode>").
-# A rate cost (bending rate sum phi_dot^2, torque rate sum u_dot^2) is a sum of squared time
-# derivatives, so PPO's white exploration noise, resampled every control step, adds ~(sd/dt)^2 to
-# it whatever the gait. Measured (benchmarks/exploration_noise_study.py, speed-matched expert +
-# noise, nonlinear Jellyfish): bending rate 1.29 x the optimum without noise; servo noise sd 0.01
-# -> 6.9 x, sd 0.03 (log_std_init -3.5) -> 51 x with half the steps' reward at the floor (-100,
-# where the reward no longer depends on the action); residual sd 0.05 -> 81 x, sd 0.135
-# (log_std_init -2) -> 369 x with 99% of the steps at the floor: the residual agents of the first
-# sittings saw no gradient and drifted away from the expert (bending rate 37 x the expert's after
-# 600k steps). gSDE does not help: on this body its noise is as white as the Gaussian (step-change
-# sd / sd = 1.38 vs 1.41). So the rate-cost agents start with sd e^-5 = 0.0067 (expert + this
-# noise: 3.8 x (servo) and 3.5 x (residual) the optimal bending rate, no step at the floor);
-# PPO learns log_std, so it can widen it. Output: docs/exploration_noise_study.txt.
-swimenv/Jellyfish-v0:servo:bending_rate: &servo_rate
-  <<: *servo
-  policy_kwargs: "dict(log_std_init=-5.0, activation_fn=nn.Tanh, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
-
-swimenv/Jellyfish-v0:servo:torque_rate:
-  <<: *servo_rate
-
-swimenv/Jellyfish-v0:residual:bending_rate: &residual_rate
-  <<: *residual
-  policy_kwargs: "dict(log_std_init=-5.0, activation_fn=nn.Tanh, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
-
-swimenv/Jellyfish-v0:residual:torque_rate:
-  <<: *residual_rate
-
-swimenv/Leech-v0:servo:bending_rate:
-  <<: *servo_rate
-
-swimenv/Leech-v0:servo:torque_rate:
-  <<: *servo_rate
-
-swimenv/Leech-v0:residual:bending_rate:
-  <<: *residual_rate
-
-swimenv/Leech-v0:residual:torque_rate:
-  <<: *residual_rate
+# Rate costs. An entry may be keyed "<id>:<mode>:<cost>" (looked up before "<id>:<mode>"); none is
+# shipped, after this was measured. A rate cost (bending rate sum phi_dot^2, torque rate sum
+# u_dot^2) is a sum of squared time derivatives, so PPO's white exploration noise, resampled every
+# control step, adds ~(sd/dt)^2 to it whatever the gait (benchmarks/exploration_noise_study.py,
+# docs/exploration_noise_study.txt: expert + servo noise sd 0.03 = e^-3.5 -> 51 x the optimal
+# bending rate, half the steps at the reward floor; residual sd 0.135 = e^-2 -> 369 x, 99% at the
+# floor; sd e^-5 -> 3.8 x / 3.5 x, none at the floor). Tried: servo bending_rate with
+# log_std_init -5.0 (2 seeds): PPO became unstable instead (its step in the mean is large against
+# so small an sd): after ~19k env steps every episode diverged within 20 steps and from ~0.6M on
+# within one step (evaluation: all episodes diverge, reward -40000 per 2 s episode, 1.3M steps).
+# The rate-cost cells therefore use the mode entries above.
 
 # Stand-in used by tests/test_rl.py to exercise the training plumbing on a tiny classic env.
 Pendulum-v1:

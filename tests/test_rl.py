@@ -59,20 +59,16 @@ def test_config_entries_follow_rl_zoo_format():
 
 
 def test_config_cost_keyed_entry_is_looked_up_before_the_mode_entry(tmp_path):
-    # the shipped file: rate costs start with less exploration noise, power falls back to id:mode
-    rate = load_hyperparams(ENV, "servo", cost="bending_rate")
-    assert rate.key == f"{ENV}:servo:bending_rate"
-    assert rate.resolved_policy_kwargs()["log_std_init"] == pytest.approx(-5.0)
-    assert rate.env_kwargs["action_mode"] == "servo"  # merged from the servo entry
-    power = load_hyperparams(ENV, "servo", cost="power")
-    assert power.key == f"{ENV}:servo"
-    assert power.resolved_policy_kwargs()["log_std_init"] == pytest.approx(-3.5)
+    # the shipped file has no cost-keyed entry: every cost falls back to id:mode
+    for cost in ("power", "bending_rate", "torque_rate"):
+        assert load_hyperparams(ENV, "servo", cost=cost).key == f"{ENV}:servo"
     # a cost alone (no mode) never picks a cost-keyed entry
     assert load_hyperparams(ENV, None, cost="bending_rate").key == ENV
     # the order id:mode:cost > id:mode > id, on a file of our own
     cfg = tmp_path / "ppo.yml"
     cfg.write_text("E-v0:\n  n_timesteps: 1\nE-v0:servo:\n  n_timesteps: 2\n"
                    "E-v0:servo:power:\n  n_timesteps: 3\n")
+    assert load_hyperparams("E-v0", None, cfg, cost="power").n_timesteps == 1
     assert load_hyperparams("E-v0", "servo", cfg, cost="power").n_timesteps == 3
     assert load_hyperparams("E-v0", "servo", cfg, cost="torque_rate").n_timesteps == 2
     assert load_hyperparams("E-v0", "torque", cfg, cost="power").n_timesteps == 1
