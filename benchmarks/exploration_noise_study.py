@@ -14,8 +14,8 @@ env's floor (-reward_floor = -100), where the reward no longer depends on the ac
   residual agent's initial exploration (``log_std_init = -2`` in baselines/ppo.yml).
 * ``servo`` rows: the expert's servo set points plus noise in action units; sd 0.030 = e^-3.5 is
   the servo agent's initial exploration.
-* sd 0.0067 = e^-5 is the initial exploration of the rate-cost entries of baselines/ppo.yml
-  (chosen from this study).
+* sd 0.0067 = e^-5: a smaller initial exploration (tried for the rate costs; PPO became
+  unstable with it, see baselines/README.md).
 * ``zero action`` rows: the body held at rest (what a policy that does nothing earns).
 * ``--gsde``: also measures SB3's generalized state-dependent exploration (gSDE, resampled once
   per rollout) of an untrained servo policy: is its noise smoother in time than white noise? (the
