@@ -264,11 +264,48 @@ def test_bilinear_agrees_with_nonlinear_for_small_motions():
 def test_servo_mode_holds_setpoint_offsets_within_limits():
     env = make(action_mode="servo")
     core = env.unwrapped.core
-    assert core.dt == pytest.approx(5e-3) and core.cfg.substeps == 5
+    assert core.dt == pytest.approx(5e-3) and core.cfg.substeps == 20  # 0.25 ms RK4 steps
     env.reset(seed=0)
     obs, r, term, trunc, info = env.step(np.zeros(17))
     assert not term and np.isfinite(r)
     assert np.all(env.unwrapped.servo_range > 0)
+
+
+def _servo_chatter(dynamics: str, substeps: int | None, cost: str = "power",
+                   amp: float = 0.3) -> tuple[float, float, float]:
+    """Mean power, cost rate and v_x over 0.2 s of seeded bang-bang servo set points (jumps every step);
+    ``amp`` in action units (the servo range, hence the motion, depends on the cost's gait)."""
+    kw = {} if substeps is None else {"substeps": substeps}
+    env = gym.make(J, dynamics=dynamics, action_mode="servo", cost=cost, **kw)
+    env.reset(seed=0)
+    rng = np.random.default_rng(3)
+    p, c, v = [], [], []
+    for _ in range(40):
+        _, _, term, _, info = env.step((amp * np.sign(rng.standard_normal(17))).astype(np.float32))
+        assert not term
+        p.append(info["power"])
+        c.append(info["cost_rate"])
+        v.append(info["v_x"])
+    return float(np.mean(p)), float(np.mean(c)), float(np.mean(v))
+
+
+@pytest.mark.parametrize("dynamics", ["bilinear", "nonlinear"])
+def test_servo_integration_converged_for_jumping_setpoints(dynamics):
+    # The servo PD's fastest closed-loop mode (-1.5e3 1/s) is excited by set-point jumps. At the
+    # default RK4 step (0.25 ms in servo mode) the power, the bending rate and the speed of such a
+    # policy agree with 4x shorter steps; with the 1 ms steps of the first release they were off
+    # by 54% (bilinear power) and 14% (nonlinear speed), which PPO exploited.
+    env = gym.make(J, action_mode="servo")
+    assert env.unwrapped.config.control_dt / env.unwrapped.config.substeps <= 2.5e-4 + 1e-12
+    p, _, v = _servo_chatter(dynamics, None)
+    p4, _, v4 = _servo_chatter(dynamics, 80)
+    assert p == pytest.approx(p4, rel=0.01)
+    assert v == pytest.approx(v4, rel=0.01)
+    _, b, _ = _servo_chatter(dynamics, None, "bending_rate", 0.1)
+    _, b4, _ = _servo_chatter(dynamics, 80, "bending_rate", 0.1)
+    assert b == pytest.approx(b4, rel=0.01)
+    p_old, _, _ = _servo_chatter(dynamics, 5)  # the old default: this test can fail
+    assert abs(p_old / p4 - 1) > 0.05
 
 
 def test_expert_holds_gait_briefly():

@@ -30,9 +30,13 @@ __all__ = ["SwimmerConfig", "SwimmerModel", "SwimmerCore", "CoreProperties", "bu
 # over 1 ms with the expert's feedback refreshed every period holds the optimal gait (2 ms wobbles or
 # diverges, 5 ms diverges); the servo holds it at 5 ms. RK4 steps of 1 ms are indistinguishable from
 # 0.125 ms for the expert (tracking error, speed and power to 4 digits), so the default substeps keep
-# the RK4 step at <= MAX_RK4_STEP.
+# the RK4 step at <= MAX_RK4_STEP[action_mode]. The servo needs shorter steps: its PD closes a fast,
+# overdamped loop (fastest closed-loop eigenvalue -1.53e3 1/s with the default gains, both
+# dynamics), which a policy that jumps its set points excites; at 1 ms (lambda*h = -1.5) the power
+# of such a policy was wrong by up to a sign (benchmarks/servo_integration_study.py), at 0.25 ms
+# (lambda*h = -0.38) it agrees with 62.5 us to ~2%.
 DEFAULT_CONTROL_DT = {"torque": 1e-3, "servo": 5e-3}  # s
-MAX_RK4_STEP = 1e-3  # s
+MAX_RK4_STEP = {"torque": 1e-3, "servo": 2.5e-4}  # s
 # The dense batched solve is faster for small batches, the banded O(n) one from ~16 bodies on
 # (benchmarks/bench_env.py); both agree to rounding (~1e-14).
 FAST_SOLVE_MIN_BATCH = 16
@@ -97,8 +101,8 @@ class SwimmerConfig:
             raise ValueError(f"control_dt must be a finite period > 0 s, got {self.control_dt!r}")
         s("control_dt", dt)
         if self.substeps is None:
-            # RK4 steps of at most MAX_RK4_STEP (the study's choice) at any control period
-            s("substeps", max(1, int(math.ceil(dt / MAX_RK4_STEP - 1e-9))))
+            # RK4 steps of at most MAX_RK4_STEP (the studies' choice) at any control period
+            s("substeps", max(1, int(math.ceil(dt / MAX_RK4_STEP[self.action_mode] - 1e-9))))
         sub = self.substeps
         if isinstance(sub, bool) or not isinstance(sub, (int, np.integer)) or sub < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {sub!r}")
@@ -421,17 +425,37 @@ class SwimmerCore:
             return y
         return np.where(np.isfinite(y), y, 0.0)
 
-    def _rk4(self, y, h, u, setpoint):
+    def _rk4(self, y, h, u, setpoint, quad=None):
+        """One RK4 step of length ``h`` under a held torque ``u`` or the servo toward ``setpoint``.
+
+        ``quad(y, u)`` -> tuple of (N,) or (N, k) arrays: integrands evaluated at the four RK4
+        stages with the torque applied there and combined with RK4's weights, i.e. the step of the
+        augmented ODE dQ/dt = quad(y, u(y)). Returns ``y_new`` (and the stage averages of ``quad``
+        over the step, when given). A trapezoid over the substep ends misses the servo's fast
+        transients (its closed-loop time constant, 0.65 ms, is below the 1 ms step).
+        """
         servo = setpoint is not None
         f = self._deriv
-        k1 = f(y, self._servo(y, setpoint) if servo else u)
+        u1 = self._servo(y, setpoint) if servo else u
+        k1 = f(y, u1)
         y2 = self._finite(y + 0.5 * h * k1)
-        k2 = f(y2, self._servo(y2, setpoint) if servo else u)
+        u2 = self._servo(y2, setpoint) if servo else u
+        k2 = f(y2, u2)
         y3 = self._finite(y + 0.5 * h * k2)
-        k3 = f(y3, self._servo(y3, setpoint) if servo else u)
+        u3 = self._servo(y3, setpoint) if servo else u
+        k3 = f(y3, u3)
         y4 = self._finite(y + h * k3)
-        k4 = f(y4, self._servo(y4, setpoint) if servo else u)
-        return y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        u4 = self._servo(y4, setpoint) if servo else u
+        k4 = f(y4, u4)
+        y_new = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if quad is None:
+            return y_new
+        stages = [(y, u1), (y2, u2), (y3, u3), (y4, u4)]
+        vals = [quad(ys, us) for ys, us in stages]
+        out = tuple(None if vals[0][j] is None else
+                    (vals[0][j] + 2.0 * vals[1][j] + 2.0 * vals[2][j] + vals[3][j]) / 6.0
+                    for j in range(len(vals[0])))
+        return y_new, out
 
     def _bad(self, y: np.ndarray) -> np.ndarray:
         n, cfg = self.n, self.cfg
@@ -465,8 +489,6 @@ class SwimmerCore:
         ch = self.chain
         y = y0
         div_now = np.zeros(N, dtype=bool)
-        # trapezoid accumulators over the S+1 substep boundaries
-        u_a = u if u is not None else self._servo(y, setpoint)
         need_du = cfg.cost == "torque_rate"
         zeros_u = np.zeros((N, self.l))
 
@@ -474,27 +496,25 @@ class SwimmerCore:
             th, dth = yy[:, :n], yy[:, n:2 * n]
             c = cost_fn(ch, th - self.eta, dth, uu, zeros_u) if not need_du else None
             per_joint = (dth @ self.B_a) * uu
-            return c, per_joint.sum(axis=1), np.maximum(per_joint, 0.0).sum(axis=1)
+            return c, per_joint.sum(axis=1), np.maximum(per_joint, 0.0).sum(axis=1), uu
 
+        # averages over the control period of the cost integrand, the joint power, the positive
+        # joint power and the torque: each the RK4 step of the augmented ODE dQ/dt = g(y, u(y))
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            c0, p0, pp0 = integrands(y, u_a)
-            acc_c = 0.5 * c0 if c0 is not None else None
-            acc_p, acc_pp = 0.5 * p0, 0.5 * pp0
-            u_sum = 0.5 * u_a
-            for s_ in range(S):
-                y_new = self._rk4(y, h, u, setpoint)
+            acc_c = None if need_du else 0.0
+            acc_p = acc_pp = 0.0
+            u_sum = 0.0
+            for _ in range(S):
+                y_new, (c1, p1, pp1, u1) = self._rk4(y, h, u, setpoint, integrands)
                 bad = self._bad(y_new) & ~div_now
                 if bad.any():
                     div_now |= bad
                 y = np.where(div_now[:, None], y, y_new)
-                u_b = u if u is not None else self._servo(y, setpoint)
-                c1, p1, pp1 = integrands(y, u_b)
-                w = 0.5 if s_ == S - 1 else 1.0
                 if acc_c is not None:
-                    acc_c = acc_c + w * c1
-                acc_p = acc_p + w * p1
-                acc_pp = acc_pp + w * pp1
-                u_sum = u_sum + w * u_b
+                    acc_c = acc_c + c1
+                acc_p = acc_p + p1
+                acc_pp = acc_pp + pp1
+                u_sum = u_sum + u1
             power = acc_p / S
             pos_power = acc_pp / S
             u_mean = u_sum / S

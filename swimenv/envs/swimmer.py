@@ -58,9 +58,12 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     drives the nonlinear env with the tracking expert through this interface: a torque held over
     0.5 or 1 ms holds the power gait (tracking error ~1e-4 rad, -69.6 mm/s, 0.66 mW), 2 ms diverged
     after 52 ms (the Leech wobbled at 2 ms and diverged at 5 ms), 5 ms after 20 ms; in servo mode 2,
-    5 and 10 ms all held it. Defaults: torque 1 ms, servo 5 ms, both with 1 ms RK4 steps (as
-    accurate as 0.125 ms for the expert: speed and power agree to 4 digits). Raising ``servo_kp``
-    well above 1e-4 N m/rad needs more ``substeps`` (the PD runs inside the integrator).
+    5 and 10 ms all held it. Defaults: torque 1 ms with 1 ms RK4 steps (as accurate as 0.125 ms
+    for the expert: speed and power agree to 4 digits); servo 5 ms with 0.25 ms RK4 steps: the
+    servo's PD runs inside the integrator and closes a fast loop (eigenvalue -1.5e3 1/s), which a
+    policy that jumps its set points excites; 1 ms steps got such a policy's power wrong by up to
+    its sign, 0.25 ms agree with 62.5 us to ~2% (``benchmarks/servo_integration_study.py``).
+    Raising ``servo_kp`` or ``servo_kd`` needs more ``substeps``.
 
     ## Action Space
 
@@ -105,8 +108,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
 
         r = -w_cost * c̄ / c_ref - w_speed * |v̄ - v_target|^2 / |v_target|^2,
 
-    * c̄: the Table I integrand of ``cost`` averaged over the control period (trapezoid over the
-      RK4 substeps; exact for power under a held torque; for ``torque_rate`` the rate is the change
+    * c̄: the Table I integrand of ``cost`` averaged over the control period (integrated with the
+      trajectory by RK4, i.e. at its stages with its weights; exact for power under a held torque; for ``torque_rate`` the rate is the change
       of the period-mean torque divided by dt);
     * c_ref: the optimal mean cost of the globally optimal gait for this body, cost and target
       speed (``swimenv.gait.solve_gait``, amplitude bound 10, computed once and cached);
@@ -160,7 +163,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `actuated`        | str / list    | `"all"`       | actuated joints: "all", "odd", "even", "1,5,9" (1-based) or 0-based indices |
     | `action_mode`     | str           | `"torque"`    | `"torque"` or `"servo"` (see Action Space) |
     | `control_dt`      | float         | 1e-3 / 5e-3   | control period (s), default 1 ms for torque, 5 ms for servo |
-    | `substeps`        | int           | ceil(dt/1 ms) | RK4 steps per control period (1 for torque, 5 for servo) |
+    | `substeps`        | int           | ceil(dt/h)    | RK4 steps per control period, h = 1 ms torque, 0.25 ms servo (1 and 20 at the default dt) |
     | `episode_seconds` | float         | `2.0`         | time limit (s) |
     | `torque_margin`   | float         | `3.0`         | torque limit / expert's peak torque |
     | `torque_limit`    | float / list  | `None`        | explicit per-joint limits (N m), overriding the margin |
