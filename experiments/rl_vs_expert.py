@@ -19,7 +19,9 @@ Every training is ``swimenv.rl.train.train`` into ``runs/<env>/<cost>/<dynamics>
 followed by an evaluation (``evaluation.json``); experts are evaluated once per
 (env, cost, dynamics). At most ``parallel`` jobs run at once, each a subprocess with one thread.
 **Resumable cell by cell**: a cell with its ``evaluation.json`` is skipped, an interrupted
-training resumes from its last checkpoint (kill the script at any time and start it again).
+training resumes from its last checkpoint (kill the script at any time and start it again). An
+evaluation measured with another integrator step than the env's current default (``rk4_step``)
+is redone, without retraining.
 
 Outputs in ``out`` (``experiments/results``, or ``experiments/results/quick`` for ``--quick``):
 ``rl_vs_expert.json`` / ``.csv`` / ``.md`` (the table), ``learning_curves.png`` (eval v_x and mean
@@ -196,7 +198,7 @@ def run_job(job: dict) -> None:
         failed = False
         for pol in ("expert", "expert-matched"):
             p = d / f"{pol}.json"
-            if not p.exists():
+            if not evaluation_current(p):
                 t0 = time.perf_counter()
                 try:
                     evaluate_to(p, pol, job["env_id"], {"cost": job["cost"], "dynamics": job["dynamics"]},
@@ -211,9 +213,15 @@ def run_job(job: dict) -> None:
         if failed:
             sys.exit(1)
         return
+    d = Path(job["dir"])
+    if kind == "evaluate":
+        t0 = time.perf_counter()
+        evaluate_to(d / "evaluation.json", str(d), None, {}, job["episodes"])
+        print(f"[{job['env_id']} {job['cost']} {job['dynamics']} {job['mode']} seed {job['seed']}] re-evaluated "
+              f"in {time.perf_counter() - t0:.0f} s", flush=True)
+        return
     from swimenv.rl.train import train
 
-    d = Path(job["dir"])
     res = train(job["env_id"], mode=job["mode"], cost=job["cost"], dynamics=job["dynamics"],
                 timesteps=job["timesteps"], seed=job["seed"], out=d, resume=True,
                 n_envs=job["n_envs"] or None, config=job["config"] or None, eval_freq=job["eval_freq"],
@@ -224,17 +232,46 @@ def run_job(job: dict) -> None:
     evaluate_to(d / "evaluation.json", str(d), None, {}, job["episodes"])
 
 
-def cell_done(cfg: Config, cell: Cell, seed: int) -> bool:
-    d = cell.dir(Path(cfg.runs), seed)
-    if not (d / "evaluation.json").exists() or not (d / "result.json").exists():
+def evaluation_current(path: Path) -> bool:
+    """Whether the evaluation in ``path`` exists and was measured with the integrator step the env
+    uses today for its action mode (the servo's default RK4 step went from 1 ms to 0.25 ms; older
+    evaluations carry no ``rk4_step`` and are redone, without retraining)."""
+    from swimenv.envs.core import SwimmerConfig
+
+    ev = _load(path)
+    if not ev or ev.get("rk4_step") is None:
         return False
-    res = json.loads((d / "result.json").read_text())
-    return res["num_timesteps"] >= budget(cfg, cell)
+    kw = {k: v for k, v in (ev.get("env_kwargs") or {}).items() if k in ("action_mode", "control_dt", "substeps")}
+    cfg = SwimmerConfig.from_kwargs(**kw)
+    return abs(ev["rk4_step"] - cfg.control_dt / cfg.substeps) <= 1e-9 * cfg.control_dt
+
+
+def trained(cfg: Config, cell: Cell, seed: int) -> bool:
+    res = _load(cell.dir(Path(cfg.runs), seed) / "result.json")
+    return res is not None and res["num_timesteps"] >= budget(cfg, cell)
+
+
+def cell_done(cfg: Config, cell: Cell, seed: int) -> bool:
+    return trained(cfg, cell, seed) and evaluation_current(cell.dir(Path(cfg.runs), seed) / "evaluation.json")
 
 
 def expert_done(cfg: Config, group) -> bool:
     d = Cell(*group, "expert").dir(Path(cfg.runs)).parent
-    return all((d / f"{p}.json").exists() for p in ("expert", "expert-matched"))
+    return all(evaluation_current(d / f"{p}.json") for p in ("expert", "expert-matched"))
+
+
+def evaluate_job(cfg: Config, cell: Cell, seed: int) -> dict:
+    """Re-evaluate a trained policy (its evaluation is missing or stale), no training."""
+    return {"kind": "evaluate", "dir": str(cell.dir(Path(cfg.runs), seed)), "env_id": cell.env_id,
+            "cost": cell.cost, "dynamics": cell.dynamics, "mode": cell.agent, "seed": seed,
+            "episodes": cfg.eval_episodes}
+
+
+def job_for(cfg: Config, cell: Cell, seed: int) -> dict | None:
+    """What a (cell, seed) still needs: None, an evaluation only, or a training (then an evaluation)."""
+    if cell_done(cfg, cell, seed):
+        return None
+    return evaluate_job(cfg, cell, seed) if trained(cfg, cell, seed) else train_job(cfg, cell, seed)
 
 
 def train_job(cfg: Config, cell: Cell, seed: int) -> dict:
@@ -582,8 +619,8 @@ def main(argv=None) -> int:
                 sched.submit(expert_job(cfg, g))
         for c in s1:
             for s in cfg.seeds:
-                if not cell_done(cfg, c, s):
-                    sched.submit(train_job(cfg, c, s))
+                if (job := job_for(cfg, c, s)) is not None:
+                    sched.submit(job)
         # stage 2 needs the best agent of the Jellyfish/power/nonlinear cells
         best = choose_best(cfg)
         while best is None:
@@ -596,8 +633,13 @@ def main(argv=None) -> int:
         print(f"best agent for the other costs / Leech: ppo-{best}", flush=True)
         for c in stage2(best):
             for s in cfg.seeds:
-                if not cell_done(cfg, c, s):
-                    sched.submit(train_job(cfg, c, s))
+                if (job := job_for(cfg, c, s)) is not None:
+                    sched.submit(job)
+        for c in earlier_cells(cfg, best):  # kept as they are; only their evaluation is refreshed
+            for s in cfg.seeds:
+                d = c.dir(runs, s)
+                if (d / "result.json").exists() and not evaluation_current(d / "evaluation.json"):
+                    sched.submit(evaluate_job(cfg, c, s))
         sched.wait()
         if sched.failed:
             print(f"{len(sched.failed)} job(s) failed; rerun to retry them", flush=True)

@@ -105,6 +105,33 @@ def test_experiment_keeps_an_earlier_agents_stage2_cells(tmp_path):
     assert rx.earlier_cells(cfg, "residual") == []  # the best agent's own cells are not extra
 
 
+def test_experiment_redoes_evaluations_from_another_integrator_step(tmp_path):
+    sys.path.insert(0, str(REPO / "experiments"))
+    try:
+        import rl_vs_expert as rx
+    finally:
+        sys.path.pop(0)
+    p = tmp_path / "evaluation.json"
+    assert not rx.evaluation_current(p)  # missing
+    p.write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}}))
+    assert not rx.evaluation_current(p)  # from before rk4_step was recorded
+    p.write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}, "rk4_step": 1e-3}))
+    assert not rx.evaluation_current(p)  # the servo's old 1 ms step
+    p.write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}, "rk4_step": 2.5e-4}))
+    assert rx.evaluation_current(p)
+    p.write_text(json.dumps({"env_kwargs": {"cost": "power"}, "rk4_step": 1e-3}))
+    assert rx.evaluation_current(p)  # torque mode (expert, residual): 1 ms
+    cfg = rx.parse_args(["--runs", str(tmp_path / "runs"), "--timesteps", "100"])
+    cell = rx.stage1()[1]
+    d = cell.dir(tmp_path / "runs", 0)
+    d.mkdir(parents=True)
+    assert rx.job_for(cfg, cell, 0)["kind"] == "train"
+    (d / "result.json").write_text(json.dumps({"num_timesteps": 100}))
+    assert rx.job_for(cfg, cell, 0)["kind"] == "evaluate"  # trained, no current evaluation
+    (d / "evaluation.json").write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}, "rk4_step": 2.5e-4}))
+    assert rx.job_for(cfg, cell, 0) is None
+
+
 def test_config_parses_zoo_strings_and_schedules():
     hp = entry_to_hyperparams("X-v0", {
         "n_timesteps": "1e5", "normalize": "{'norm_obs': True, 'norm_reward': False}",

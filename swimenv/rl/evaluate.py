@@ -29,7 +29,8 @@ key                    meaning (SI units)
 Each has a ``*_sd`` twin (population sd over episodes; for ``joint_amplitudes`` a list). Extra
 keys: ``joint_phases`` (rad, relative to the joint of largest amplitude, unwrapped along the
 body), ``net_power`` (mean joint power of Table I, W), ``diverged_rate``, ``episode_reward``,
-``episodes``, ``transient``, ``window``, ``target_speed``, ``env_id``, ``env_kwargs``, ``policy``.
+``episodes``, ``transient``, ``window``, ``target_speed``, ``env_id``, ``env_kwargs``, ``policy``,
+``control_dt`` and ``rk4_step`` (the integrator step the metrics were measured with, s).
 Episodes that diverge before the end of the transient contribute NaN to the physical metrics
 (the means skip them) and count as failures.
 """
@@ -407,6 +408,8 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
     out.update(policy=policy, env_id=env_id, mode=mode, env_kwargs=_jsonable(env_kwargs), transient=transient,
                window=max(0.0, float(np.mean([e.length for e in eps])) - transient), target_speed=target,
                control_dt=dt, seed=seed)
+    if core is not None:
+        out["rk4_step"] = float(core.h)  # the integrator step the metrics were measured with
     if policy in ("expert", "expert-matched"):
         out["amplitude_scale"] = agent.scale
         out["matched_reached_target"] = agent.reached_target
