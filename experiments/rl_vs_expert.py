@@ -408,6 +408,10 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
             for name, ref in (("", experts["expert"]), ("_matched", experts["expert-matched"])):
                 row[f"cost_ratio{name}"] = _ms([_ratio(e, ref, "mean_cost") for e in evs])[0]
                 row[f"speed_ratio{name}"] = _ms([_ratio(e, ref, "v_x") for e in evs])[0]
+            runs_info = [_load(c.dir(runs, s) / "run.json") or {} for s in cfg.seeds]
+            # trainings before the step was recorded all used 1 ms RK4 steps (the old default of every mode)
+            row["train_rk4_step"] = max(r.get("rk4_step", 1e-3) for r in runs_info)
+            row["eval_rk4_step"] = max(e.get("rk4_step") or float("nan") for e in evs)
             row["freq_ratio"] = _ms([_ratio(e, experts["expert"], "gait_frequency") for e in evs])[0]
             row["profile_similarity"] = _ms([profile_similarity(e, experts["expert"]) for e in evs])[0]
             row["_evals"] = evs
@@ -433,7 +437,13 @@ CSV_COLS = ("env", "cost", "dynamics", "agent", "seeds", "timesteps", "train_min
             "mean_cost", "mean_cost_sd", "v_x", "v_x_sd", "abs_v_y", "heading_drift", "cost_of_transport",
             "success_rate", "gait_frequency", "positive_power", "net_power", "diverged_rate", "cost_ratio",
             "speed_ratio", "cost_ratio_matched", "speed_ratio_matched", "freq_ratio", "profile_similarity",
-            "phase_lag_per_joint", "symmetry")
+            "phase_lag_per_joint", "symmetry", "train_rk4_step", "eval_rk4_step")
+
+
+def _stale_mark(row: dict) -> str:
+    """'†' when a policy was trained with another integrator step than it was evaluated with."""
+    tr, ev = row.get("train_rk4_step"), row.get("eval_rk4_step")
+    return "†" if tr is not None and ev is not None and np.isfinite(ev) and abs(tr - ev) > 1e-12 else ""
 
 
 def _fmt(v, spec=".3g"):
@@ -473,7 +483,8 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
         mc = f"{_fmt(r['mean_cost'] and r['mean_cost'] * s)} ± {_fmt(r['mean_cost_sd'] and r['mean_cost_sd'] * s, '.2g')} {u}"
         vx = f"{_fmt(r['v_x'] and 1e3 * r['v_x'], '.1f')} ± {_fmt(r['v_x_sd'] and 1e3 * r['v_x_sd'], '.1f')}"
         lines.append(
-            f"| {r['env'].split('/')[-1]} | {r['cost']} | {r['dynamics']} | {r['agent']} | {r['timesteps']:,} | "
+            f"| {r['env'].split('/')[-1]} | {r['cost']} | {r['dynamics']} | {r['agent']}{_stale_mark(r)} | "
+            f"{r['timesteps']:,} | "
             f"{_fmt(r['train_minutes'], '.1f')} | {mc} | {vx} | {_fmt(r['success_rate'], '.2f')} | "
             f"{_fmt(r['diverged_rate'], '.2f')} | "
             f"{_fmt(r['cost_of_transport'])} | {_fmt(r['cost_ratio'], '.2f')} | {_fmt(r['speed_ratio'], '.2f')} | "
@@ -481,6 +492,10 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
             f"{_fmt(r['gait_frequency'], '.1f')} | {_fmt(r['profile_similarity'], '.2f')} | "
             f"{_fmt(r['phase_lag_per_joint'], '.2f')} | {_fmt(r['symmetry'], '.2f')} | "
             f"{_fmt(r['positive_power'] and 1e3 * r['positive_power'])} |")
+    if any(_stale_mark(r) for r in clean):
+        lines += ["", "† trained with 1 ms RK4 steps in servo mode, evaluated with 0.25 ms: the servo's fast loop "
+                      "needs the shorter step (README, `benchmarks/servo_integration_study.py`); the metrics are the "
+                      "policy's on the accurate dynamics, its training saw the inaccurate ones."]
     tp = [r["steps_per_second"] for r in clean if r.get("steps_per_second")]
     if tp:
         lines += ["", f"Training throughput: {np.mean(tp):.0f} env steps/s per training on average "

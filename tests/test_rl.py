@@ -189,6 +189,19 @@ def _train_cli(out: Path, timesteps: int, *extra: str) -> int:
                  "--no-progress", *_kv(SMOKE_ENV), *_kv(SMOKE_HYPER), *extra])
 
 
+def test_resume_after_the_integrator_step_changed_keeps_the_history(tmp_path):
+    out = tmp_path / "run"
+    assert _train_cli(out, 128) == 0
+    info = json.loads((out / "run.json").read_text())
+    info.pop("rk4_step")  # as a run trained before the step was recorded
+    (out / "run.json").write_text(json.dumps(info))
+    with pytest.warns(UserWarning, match="RK4 step unrecorded"):
+        assert _train_cli(out, 256, "--resume") == 0
+    info = json.loads((out / "run.json").read_text())
+    assert info["rk4_step"] == pytest.approx(1e-3)
+    assert info["rk4_step_changes"] == [{"at_timesteps": 128, "from": None, "to": pytest.approx(1e-3)}]
+
+
 def test_ppo_smoke_train_checkpoint_resume_reload_evaluate(tmp_path, capsys):
     out = tmp_path / "run"
     assert _train_cli(out, 256) == 0
@@ -217,6 +230,9 @@ def test_ppo_smoke_train_checkpoint_resume_reload_evaluate(tmp_path, capsys):
     assert main(["evaluate", "--policy", str(out), "--episodes", "2", "--transient", "0.02", "--json"]) == 0
     ev = json.loads(capsys.readouterr().out)
     assert ev["episodes"] == 2 and ev["env_id"] == ENV and ev["env_kwargs"]["episode_seconds"] == 0.1
+    # the integrator step is recorded where it was trained and where it was measured
+    assert json.loads((out / "run.json").read_text())["rk4_step"] == pytest.approx(1e-3)
+    assert ev["rk4_step"] == pytest.approx(1e-3)
     for key in ("mean_cost", "v_x", "abs_v_y", "heading_drift", "cost_of_transport", "success_rate",
                 "gait_frequency", "joint_amplitudes", "positive_power"):
         assert key in ev and f"{key}_sd" in ev

@@ -36,6 +36,7 @@ import math
 import os
 import pickle
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -412,6 +413,12 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     run_info = {"env_id": env_id, "algo": algo, "mode": mode, "seed": int(seed), "env_kwargs": env_kwargs,
                 "hyperparams": hp.to_json(), "eval_freq": eval_freq, "save_freq": save_freq,
                 "n_eval_episodes": n_eval, "transient": transient}
+    if env_id.startswith("swimenv/"):
+        from swimenv.envs.core import SwimmerConfig
+
+        sc = SwimmerConfig.from_kwargs(**{k: v for k, v in {**hp.env_kwargs, **env_kwargs}.items()
+                                          if k in ("action_mode", "control_dt", "substeps")})
+        run_info["rk4_step"] = sc.control_dt / sc.substeps  # the integrator step it trains with
     ck = latest_checkpoint(out)
     result_path = out / "result.json"
     if (ck is not None or (out / "run.json").exists()) and not resume:
@@ -424,6 +431,16 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
                 raise ValueError(f"--resume: {out} was trained with {k}={old.get(k)!r}, not {run_info[k]!r}")
         if _jsonable(old.get("env_kwargs")) != _jsonable(env_kwargs):
             raise ValueError(f"--resume: {out} was trained with env kwargs {old.get('env_kwargs')}, not {env_kwargs}")
+        if "rk4_step" in run_info and old.get("rk4_step") != run_info["rk4_step"]:
+            # the env's default integrator step changed (servo: 1 ms -> 0.25 ms); keep the history
+            changes = list(old.get("rk4_step_changes", []))
+            changes.append({"at_timesteps": ck["num_timesteps"] if ck else 0, "from": old.get("rk4_step"),
+                            "to": run_info["rk4_step"]})
+            run_info["rk4_step_changes"] = changes
+            warnings.warn(f"--resume: {out} was trained with RK4 step {old.get('rk4_step') or 'unrecorded'}, "
+                          f"continues with {run_info['rk4_step']:.3g} s", stacklevel=2)
+        elif old.get("rk4_step_changes"):
+            run_info["rk4_step_changes"] = old["rk4_step_changes"]
     if resume and ck is not None and ck["num_timesteps"] >= hp.n_timesteps and (out / "model.zip").is_file():
         with open(result_path) as fh:
             res = json.load(fh)
