@@ -6,8 +6,9 @@ per wall-clock second. Also: the theta_ddot solve, dense O(n^3) vs the O(n) band
 
     python benchmarks/bench_env.py [--seconds 1.0] [--json out.json]
 
-Each of our env steps is one control period of the 18-link body (1 ms and 2 RK4 substeps in
-torque mode, 5 ms and 10 substeps in servo mode); a Swimmer-v5 step is 40 ms of a 3-link body.
+Each of our env steps is one control period of the 18-link body (1 ms and one 1 ms RK4 step in
+torque mode, 5 ms and twenty 0.25 ms RK4 steps in servo mode: the env defaults); a Swimmer-v5
+step is 40 ms of a 3-link body.
 Actions are zero (the body coasts; no resets during the timing), so the numbers are the cost of the
 physics plus the env bookkeeping, not of a policy.
 """
