@@ -62,7 +62,7 @@ class Config:
     seeds: tuple[int, ...] = (0, 1, 2)
     timesteps: int = 2_000_000
     """env steps per training of the Jellyfish / power cells (the three agents)"""
-    stage2_timesteps: int = 1_500_000
+    stage2_timesteps: int = 1_000_000
     """env steps per training of the bending_rate / torque_rate / Leech cells (0: ``timesteps``)"""
     eval_freq: int = 50_000
     """learning-curve evaluation every N steps"""
