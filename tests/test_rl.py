@@ -39,6 +39,16 @@ def _kv(d: dict) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- config
+def _experiment():
+    """experiments/rl_vs_expert.py as a module (it is a script, not part of the package)."""
+    sys.path.insert(0, str(REPO / "experiments"))
+    try:
+        import rl_vs_expert
+    finally:
+        sys.path.pop(0)
+    return rl_vs_expert
+
+
 def test_config_entries_follow_rl_zoo_format():
     hp = load_hyperparams(ENV, "torque")
     assert hp.key == f"{ENV}:torque"
@@ -75,11 +85,7 @@ def test_config_cost_keyed_entry_is_looked_up_before_the_mode_entry(tmp_path):
 
 
 def test_experiment_budgets_per_cell():
-    sys.path.insert(0, str(REPO / "experiments"))
-    try:
-        import rl_vs_expert as rx
-    finally:
-        sys.path.pop(0)
+    rx = _experiment()
     cfg = rx.parse_args(["--timesteps", "2000", "--stage2-timesteps", "1000"])
     assert [rx.budget(cfg, c) for c in rx.stage1()] == [2000] * 6
     assert [rx.budget(cfg, c) for c in rx.stage2("servo")] == [1000] * 3
@@ -91,11 +97,7 @@ def test_experiment_budgets_per_cell():
 
 
 def test_experiment_keeps_an_earlier_agents_stage2_cells(tmp_path):
-    sys.path.insert(0, str(REPO / "experiments"))
-    try:
-        import rl_vs_expert as rx
-    finally:
-        sys.path.pop(0)
+    rx = _experiment()
     cfg = rx.parse_args(["--runs", str(tmp_path)])
     assert rx.earlier_cells(cfg, "servo") == []
     old = rx.Cell("swimenv/Jellyfish-v0", "bending_rate", "nonlinear", "residual")
@@ -106,11 +108,7 @@ def test_experiment_keeps_an_earlier_agents_stage2_cells(tmp_path):
 
 
 def test_experiment_redoes_evaluations_from_another_integrator_step(tmp_path):
-    sys.path.insert(0, str(REPO / "experiments"))
-    try:
-        import rl_vs_expert as rx
-    finally:
-        sys.path.pop(0)
+    rx = _experiment()
     p = tmp_path / "evaluation.json"
     assert not rx.evaluation_current(p)  # missing
     p.write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}}))
