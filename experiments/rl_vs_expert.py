@@ -241,9 +241,8 @@ def evaluation_current(path: Path) -> bool:
     ev = _load(path)
     if not ev or ev.get("rk4_step") is None:
         return False
-    kw = {k: v for k, v in (ev.get("env_kwargs") or {}).items() if k in ("action_mode", "control_dt", "substeps")}
-    cfg = SwimmerConfig.from_kwargs(**kw)
-    return abs(ev["rk4_step"] - cfg.control_dt / cfg.substeps) <= 1e-9 * cfg.control_dt
+    h = SwimmerConfig.rk4_step_of(ev.get("env_kwargs") or {})
+    return abs(ev["rk4_step"] - h) <= 1e-9 * h
 
 
 def trained(cfg: Config, cell: Cell, seed: int) -> bool:

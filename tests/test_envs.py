@@ -296,7 +296,11 @@ def test_servo_integration_converged_for_jumping_setpoints(dynamics):
     # policy agree with 4x shorter steps; with the 1 ms steps of the first release they were off
     # by 54% (bilinear power) and 14% (nonlinear speed), which PPO exploited.
     env = gym.make(J, action_mode="servo")
-    assert env.unwrapped.config.control_dt / env.unwrapped.config.substeps <= 2.5e-4 + 1e-12
+    assert env.unwrapped.config.rk4_step == pytest.approx(2.5e-4)
+    # the same step from the kwargs alone (what runs and evaluations record); non-timing ones ignored
+    assert SwimmerConfig.rk4_step_of({"action_mode": "servo", "cost": "power"}) == pytest.approx(2.5e-4)
+    assert SwimmerConfig.rk4_step_of({}) == pytest.approx(1e-3)
+    assert SwimmerConfig.rk4_step_of({"action_mode": "servo", "substeps": 10}) == pytest.approx(5e-4)
     p, _, v = _servo_chatter(dynamics, None)
     p4, _, v4 = _servo_chatter(dynamics, 80)
     assert p == pytest.approx(p4, rel=0.01)

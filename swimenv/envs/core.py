@@ -156,6 +156,18 @@ class SwimmerConfig:
             raise TypeError(f"unknown swimmer env argument(s) {bad}; valid: {sorted(names)}")
         return cls(**kwargs)
 
+    @property
+    def rk4_step(self) -> float:
+        """The integrator step, s: ``control_dt / substeps``."""
+        return self.control_dt / self.substeps
+
+    @classmethod
+    def rk4_step_of(cls, env_kwargs: dict) -> float:
+        """The RK4 step an env made with ``env_kwargs`` integrates with (only the timing arguments
+        ``action_mode``, ``control_dt``, ``substeps`` matter; the rest is ignored)."""
+        return cls.from_kwargs(**{k: v for k, v in env_kwargs.items()
+                                  if k in ("action_mode", "control_dt", "substeps")}).rk4_step
+
     def model_key(self) -> tuple:
         """The fields that determine the derived model (posture, gait, limits)."""
         return (self.posture, self.target_speed, self.cost, self.dynamics, self.n_links, self.actuated,
@@ -312,7 +324,7 @@ class SwimmerCore:
         self.B_aT = np.ascontiguousarray(ch.B_act.T)
         self.cost = get_cost(cfg.cost)
         self.dt = cfg.control_dt
-        self.h = cfg.control_dt / cfg.substeps
+        self.h = cfg.rk4_step
         self.max_steps = max(1, int(round(cfg.episode_seconds / cfg.control_dt)))
         self.direction = np.array([math.copysign(1.0, cfg.target_speed), 0.0])
         self.target = abs(cfg.target_speed)

@@ -416,9 +416,7 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     if env_id.startswith("swimenv/"):
         from swimenv.envs.core import SwimmerConfig
 
-        sc = SwimmerConfig.from_kwargs(**{k: v for k, v in {**hp.env_kwargs, **env_kwargs}.items()
-                                          if k in ("action_mode", "control_dt", "substeps")})
-        run_info["rk4_step"] = sc.control_dt / sc.substeps  # the integrator step it trains with
+        run_info["rk4_step"] = SwimmerConfig.rk4_step_of({**hp.env_kwargs, **env_kwargs})  # it trains with
     ck = latest_checkpoint(out)
     result_path = out / "result.json"
     if (ck is not None or (out / "run.json").exists()) and not resume:
