@@ -72,7 +72,9 @@ def test_reward_scale_uses_solver_mean_cost_and_gait_period():
     sol = solve_gait(m.posture, "power", amplitude_bound=10.0)
     assert m.c_ref == pytest.approx(sol.mean_cost)
     assert m.gait_period == pytest.approx(2 * np.pi / sol.omega)
-    assert env.unwrapped.core.window == round(m.gait_period / 1e-3)
+    # the speed average's mean delay: 6 nominal periods, alpha = 1 - exp(-2 dt / tau) per stage
+    assert env.unwrapped.core.speed_tau == pytest.approx(6 * m.gait_period)
+    assert env.unwrapped.core.speed_alpha == pytest.approx(1 - np.exp(-2e-3 / (6 * m.gait_period)))
     # the limits are margin x the expert's peak torque: the expert never clips
     assert np.all(env.unwrapped.torque_limits >= 2.9 * m.feedforward_peak * 0.999)
 

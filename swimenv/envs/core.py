@@ -21,6 +21,7 @@ import numpy as np
 from swimenv.costs import COST_NAMES, get_cost
 from swimenv.model.body import BodyParams, parse_actuated
 from swimenv.model.chain import Chain
+from swimenv.model.contact import TaskRules, min_clearance
 from swimenv.model.posture import make_posture
 
 __all__ = ["SwimmerConfig", "SwimmerModel", "SwimmerCore", "CoreProperties", "build_model", "DEFAULT_CONTROL_DT",
@@ -41,8 +42,28 @@ MAX_RK4_STEP = {"torque": 1e-3, "servo": 2.5e-4}  # s
 # (benchmarks/bench_env.py); both agree to rounding (~1e-14).
 FAST_SOLVE_MIN_BATCH = 16
 
+# The reward's speed average is a critically damped second-order average of the per-period mean
+# velocity (two exponential averages in cascade, each with time constant tau / 2, so its mean delay
+# is tau) with tau = ``speed_tau``, by default this many nominal gait periods: 0.95 s for the
+# Jellyfish power gait, 2.4 s for the Leech. A periodic gait of frequency w keeps a ripple of
+# ~ (2 / (w tau))^2 of its speed swing: 1/89 at half the nominal frequency. A first-order average
+# with the same tau keeps 1/19 and lets the half-frequency power gait pay a speed term of 0.86% of
+# its cost term; this one 0.04% (tests/test_env_rules.py). The old boxcar over one *nominal* period
+# swung by 24.5 mm/s under a 25 rad/s gait.
+SPEED_TAU_PERIODS = 6.0
+
 ACTION_MODES = ("torque", "servo")
 DYNAMICS = ("nonlinear", "bilinear")
+BACKENDS = ("numba", "numpy")
+
+
+def numba_available() -> bool:
+    """Whether the compiled backend (``swimenv.model.compiled``, numba) imports."""
+    try:
+        import swimenv.model.compiled  # noqa: F401
+    except ImportError:  # pragma: no cover - numba is a core dependency
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -75,6 +96,9 @@ class SwimmerConfig:
     max_speed: float = 1.0
     c_ref: float | None = None
     gait_omega: float | None = None
+    contact_clearance: float | None = None
+    speed_tau: float | None = None
+    backend: str | None = None
 
     def __post_init__(self) -> None:
         s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -148,6 +172,27 @@ class SwimmerConfig:
                     raise ValueError(f"{name} must be a finite number > 0, got {getattr(self, name)!r}")
                 s(name, val)
 
+        # the task's rules (shared with the gait optimisers, swimenv.model.contact.TaskRules)
+        if self.contact_clearance is not None:
+            cc = self.contact_clearance
+            if isinstance(cc, (bool, str)) or np.ndim(cc) != 0:
+                raise ValueError(f"contact_clearance must be a distance in [0, 1] m or None, got {cc!r}")
+            s("contact_clearance", TaskRules(contact_clearance=float(cc)).contact_clearance)
+        if self.speed_tau is not None:
+            tau = self.speed_tau
+            if isinstance(tau, (bool, str)) or np.ndim(tau) != 0 or not (math.isfinite(float(tau))
+                                                                           and 1e-4 <= float(tau) <= 1e3):
+                raise ValueError(f"speed_tau must be a time constant in [1e-4, 1e3] s or None, got {tau!r}")
+            s("speed_tau", float(tau))
+
+        # the simulation backend (issue 9): the compiled control step whenever numba imports
+        if self.backend is None:
+            s("backend", "numba" if numba_available() else "numpy")
+        elif self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS} or None, got {self.backend!r}")
+        elif self.backend == "numba" and not numba_available():  # pragma: no cover
+            raise ValueError("backend='numba' needs numba (pip install numba); use backend='numpy'")
+
     @classmethod
     def from_kwargs(cls, **kwargs) -> SwimmerConfig:
         names = {f.name for f in fields(cls)}
@@ -167,6 +212,11 @@ class SwimmerConfig:
         ``action_mode``, ``control_dt``, ``substeps`` matter; the rest is ignored)."""
         return cls.from_kwargs(**{k: v for k, v in env_kwargs.items()
                                   if k in ("action_mode", "control_dt", "substeps")}).rk4_step
+
+    @property
+    def rules(self) -> TaskRules:
+        """The task's shape rules of this env (joint limit, self-contact clearance)."""
+        return TaskRules(joint_limit=min(self.joint_limit, math.pi), contact_clearance=self.contact_clearance)
 
     def model_key(self) -> tuple:
         """The fields that determine the derived model (posture, gait, limits)."""
@@ -288,13 +338,20 @@ def obs_names(n_links: int, clock: bool) -> list[str]:
 OBS_NAMES = obs_names(18, False)
 
 
+def speed_average_step(vbar: np.ndarray, inner: np.ndarray, v_step: np.ndarray, alpha: float):
+    """One control period of the reward's speed average: two exponential stages in cascade,
+    ``inner <- inner + alpha (v_step - inner)``, ``vbar <- vbar + alpha (inner - vbar)``.
+    Returns the new ``(vbar, inner)``."""
+    inner = inner + alpha * (v_step - inner)
+    return vbar + alpha * (inner - vbar), inner
+
+
 def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 # ---------------------------------------------------------------------------- the batched core
-_STATE_FIELDS = ("y", "t", "steps", "com_hist", "hist_ptr", "vbar_last", "com0", "prev_u", "prev_u_valid",
-                 "diverged")
+_STATE_FIELDS = ("y", "t", "steps", "vbar_last", "vbar_inner", "com0", "prev_u", "prev_u_valid", "diverged", "contact")
 
 class SwimmerCore:
     """N swimmers stepped as one batched computation.
@@ -328,7 +385,13 @@ class SwimmerCore:
         self.max_steps = max(1, int(round(cfg.episode_seconds / cfg.control_dt)))
         self.direction = np.array([math.copysign(1.0, cfg.target_speed), 0.0])
         self.target = abs(cfg.target_speed)
-        self.window = max(1, int(round(m.gait_period / cfg.control_dt)))
+        # the speed average's two cascaded exponential stages, each exact for a velocity held at its
+        # period mean: alpha = 1 - exp(-dt / (tau / 2))
+        self.speed_tau = cfg.speed_tau if cfg.speed_tau is not None else SPEED_TAU_PERIODS * m.gait_period
+        self.speed_alpha = -math.expm1(-2.0 * cfg.control_dt / self.speed_tau)
+        # self-contact: non-adjacent links closer than this end the episode (0 disables)
+        self.clearance = cfg.rules.clearance_for(ch.body)
+        self._min_clearance = lambda theta: min_clearance(ch, theta)  # (k, n) -> (k,); a backend may swap it
         self.clock_omega = None
         if cfg.phase_clock == "gait":
             self.clock_omega = m.gait_omega
@@ -365,21 +428,22 @@ class SwimmerCore:
                 except ImportError:  # pragma: no cover
                     pass
         self._acc = acc
+        self._kernel = self._compiled_step() if cfg.backend == "numba" else None
         N = self.num_envs
         self.y = np.zeros((N, 2 * n + 4))
         self.t = np.zeros(N)
         self.steps = np.zeros(N, dtype=np.int64)
-        self.com_hist = np.zeros((N, self.window, 2))
-        self.hist_ptr = np.zeros(N, dtype=np.int64)
         self.vbar_last = np.zeros((N, 2))
+        self.vbar_inner = np.zeros((N, 2))  # the average's first stage
         self.com0 = np.zeros((N, 2))
         self.prev_u = np.zeros((N, self.l))
         self.prev_u_valid = np.zeros(N, dtype=bool)
         self.diverged = np.zeros(N, dtype=bool)
+        self.contact = np.zeros(N, dtype=bool)
 
     def __getstate__(self):
         d = self.__dict__.copy()
-        for k in ("model", "chain", "_acc", "cost"):
+        for k in ("model", "chain", "_acc", "cost", "_min_clearance", "_kernel"):
             d.pop(k, None)
         return d
 
@@ -408,12 +472,10 @@ class SwimmerCore:
             self.t[i] = 0.0
             self.steps[i] = 0
             self.diverged[i] = False
+            self.contact[i] = False
             self.com0[i] = 0.0
-            # a past that moved at the initial velocity, so vbar starts at v
-            ages = (self.window - np.arange(self.window)) * self.dt
-            self.com_hist[i] = -ages[:, None] * v[None, :]
-            self.hist_ptr[i] = 0
-            self.vbar_last[i] = v
+            self.vbar_last[i] = v  # a past that moved at the initial velocity
+            self.vbar_inner[i] = v
             self.prev_u[i] = 0.0
             self.prev_u_valid[i] = False  # the first step has no torque rate
 
@@ -480,17 +542,49 @@ class SwimmerCore:
             bend = np.abs(phi).max(axis=1) > cfg.joint_limit
         return ~fin | rate | speed | bend
 
-    def step(self, action: np.ndarray, active: np.ndarray | None = None) -> dict:
-        """Advance all bodies by one control period under actions in [-1, 1] (N, l), float64,
-        already validated and clipped. Bodies with ``active == False`` are not advanced (their
-        results are garbage the caller discards).
+    def _compiled_step(self):
+        """The numba control step bound to this core's constants (swimenv.model.compiled)."""
+        from swimenv.model import compiled as cm
 
-        Returns a dict of (N,) arrays: reward, terminated, truncated, and the info quantities.
+        cfg, m, ch = self.cfg, self.model, self.chain
+        vec = cm.pack_chain(ch, self.eta)
+        if cfg.dynamics == "bilinear":
+            mats, C1, C2, E0, C0 = cm.pack_bilinear(m.bilinear)
+        else:  # unused by the nonlinear kernel; the same array types keep one compiled signature
+            mats, C1, C2, E0, C0 = np.zeros((5, 1, 1)), np.zeros((2, 2, 1)), np.zeros((2, 2, 1, 1)), np.zeros((1, 2)), \
+                np.zeros((2, 2))
+        act = np.asarray(ch.body.actuated, dtype=np.int64)
+        jl = np.array([self.limits, self.servo_range, self.phi_eta_a], dtype=float)
+        sc = np.array([DYNAMICS.index(cfg.dynamics), ACTION_MODES.index(cfg.action_mode),
+                       cm.COST_CODES[cfg.cost], cfg.substeps, self.h, self.dt, cfg.servo_kp, cfg.servo_kd,
+                       cfg.max_rate, cfg.max_speed, cfg.joint_limit, ch.mass], dtype=float)
+        consts = (vec, mats, C1, C2, E0, C0, act, jl, sc)
+        kernel = cm.control_step
+        asc = np.ascontiguousarray
+
+        def step(y0, action, alive, prev_u, prev_valid):
+            return kernel(y0, asc(action, dtype=float), alive, prev_u, prev_valid, *consts)
+
+        vec_clear = vec
+
+        def clearance(theta):
+            return cm.min_clearance(asc(theta, dtype=float), vec_clear)
+
+        self._min_clearance = clearance
+        return step
+
+    def _substeps_numpy(self, y0, action, alive, prev_u, prev_valid):
+        """The substep loop of :meth:`step` in numpy (the reference the compiled kernel is tested
+        against). Returns ``(y, prev_u, prev_u_valid, diverged_now, (power, positive_power,
+        cost_rate))``; bodies not ``alive`` keep y0, prev_u and prev_u_valid.
+
+        The torque rate (cost ``torque_rate``) is taken on the RK4 grid with the torque held
+        piecewise: ubar_s the RK4-stage-weighted mean torque of substep s, du_s = (ubar_s -
+        ubar_{s-1}) / h with ubar_{-1} the previous period's last one (0 right after a reset), and
+        the period's cost the mean over its substeps of |du_s|^2.
         """
         cfg, n, N = self.cfg, self.n, self.num_envs
         S, h, dt = cfg.substeps, self.h, self.dt
-        y0 = self.y
-        alive = ~self.diverged if active is None else (active & ~self.diverged)
         if cfg.action_mode == "torque":
             u = action * self.limits
             setpoint = None
@@ -513,52 +607,73 @@ class SwimmerCore:
         # averages over the control period of the cost integrand, the joint power, the positive
         # joint power and the torque: each the RK4 step of the augmented ODE dQ/dt = g(y, u(y))
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            acc_c = None if need_du else 0.0
+            acc_c = 0.0
             acc_p = acc_pp = 0.0
-            u_sum = 0.0
+            u_last, valid = prev_u, prev_valid
             for _ in range(S):
                 y_new, (c1, p1, pp1, u1) = self._rk4(y, h, u, setpoint, integrands)
                 bad = self._bad(y_new) & ~div_now
                 if bad.any():
                     div_now |= bad
                 y = np.where(div_now[:, None], y, y_new)
-                if acc_c is not None:
-                    acc_c = acc_c + c1
+                if need_du:  # the rate of the substep-mean torque on the RK4 grid
+                    du = np.where(valid[:, None], (u1 - u_last) / h, 0.0)
+                    c1 = cost_fn(ch, y[:, :n] - self.eta, y[:, n:2 * n], u1, du)
+                    valid = np.ones(N, dtype=bool)
+                acc_c = acc_c + c1
                 acc_p = acc_p + p1
                 acc_pp = acc_pp + pp1
-                u_sum = u_sum + u1
+                u_last = u1
             power = acc_p / S
             pos_power = acc_pp / S
-            u_mean = u_sum / S
             if cfg.action_mode == "torque":
                 # exact mean power of a held torque: u . (phi(t+dt) - phi(t)) / dt
                 power = ((y[:, :n] - y0[:, :n]) @ self.B_a * u).sum(axis=1) / dt
-            if need_du:
-                du = np.where(self.prev_u_valid[:, None], (u_mean - self.prev_u) / dt, 0.0)
-                cost_rate = cost_fn(ch, y[:, :n] - self.eta, y[:, n:2 * n], u_mean, du)
-            elif cfg.cost == "power":
-                cost_rate = power
-            else:
-                cost_rate = acc_c / S
+            cost_rate = power if cfg.cost == "power" else acc_c / S
         # commit only active bodies
         keep = ~alive
         if keep.any():
             y = np.where(keep[:, None], y0, y)
             div_now &= alive
+        prev_u = np.where(alive[:, None], u_last, prev_u)
+        return y, prev_u, prev_valid | alive, div_now, (power, pos_power, cost_rate)
+
+    def step(self, action: np.ndarray, active: np.ndarray | None = None) -> dict:
+        """Advance all bodies by one control period under actions in [-1, 1] (N, l), float64,
+        already validated and clipped. Bodies with ``active == False`` are not advanced (their
+        results are garbage the caller discards).
+
+        Returns a dict of (N,) arrays: reward, terminated, truncated, and the info quantities.
+        """
+        cfg, n, N = self.cfg, self.n, self.num_envs
+        S, h, dt = cfg.substeps, self.h, self.dt
+        y0 = self.y
+        dead = self.diverged | self.contact
+        alive = ~dead if active is None else (active & ~dead)
+        # the substep loop: RK4 with the servo at every stage, the stage-weighted integrals, the
+        # divergence guard (compiled: swimenv.model.compiled.control_step; numpy: _substeps_numpy)
+        step_fn = self._substeps_numpy if self._kernel is None else self._kernel
+        y, self.prev_u, self.prev_u_valid, div_now, (power, pos_power, cost_rate) = step_fn(
+            y0, action, alive, self.prev_u, self.prev_u_valid)
         self.y = y
-        self.prev_u = np.where(alive[:, None], u_mean, self.prev_u)
-        self.prev_u_valid = self.prev_u_valid | alive
         self.diverged = self.diverged | div_now
         self.steps = self.steps + alive
         self.t = self.steps * dt
+        # self-contact (the task's rule, swimenv.model.contact): non-adjacent link segments closer than
+        # the clearance at the end of the period end the episode like a divergence
+        contact_now = np.zeros(N, dtype=bool)
+        if self.clearance > 0.0:
+            check = np.flatnonzero(alive & ~div_now)
+            if check.size:
+                contact_now[check] = self._min_clearance(y[check, :n]) < self.clearance
+            self.contact = self.contact | contact_now
         com = y[:, 2 * n:2 * n + 2]
         v_step = (com - y0[:, 2 * n:2 * n + 2]) / dt  # exact mean velocity over the period
-        # period-averaged velocity from the com history ring buffer (per-body pointers)
-        rows = np.arange(N)
-        old = self.com_hist[rows, self.hist_ptr]
-        vbar = np.where(alive[:, None], (com - old) / (self.window * dt), self.vbar_last)
-        self.com_hist[rows, self.hist_ptr] = np.where(alive[:, None], com, old)
-        self.hist_ptr = np.where(alive, (self.hist_ptr + 1) % self.window, self.hist_ptr)
+        # the reward's speed average (frequency-neutral, where the old one-nominal-period boxcar was
+        # not): w <- w + alpha (v_step - w), vbar <- vbar + alpha (w - vbar)
+        vbar, inner = speed_average_step(self.vbar_last, self.vbar_inner, v_step, self.speed_alpha)
+        self.vbar_inner = np.where(alive[:, None], inner, self.vbar_inner)
+        vbar = np.where(alive[:, None], vbar, self.vbar_last)
         self.vbar_last = vbar
         # reward
         v_target = self.direction * self.target
@@ -567,7 +682,7 @@ class SwimmerCore:
             r = -cfg.w_cost * cost_rate / self.model.c_ref - cfg.w_speed * (err * err).sum(axis=1)
         r = np.where(np.isfinite(r), r, -cfg.reward_floor)
         r = np.maximum(r, -cfg.reward_floor)
-        terminated = div_now.copy()
+        terminated = div_now | contact_now
         remaining = self.max_steps - self.steps + 1  # includes this step
         r = np.where(terminated, -cfg.reward_floor * remaining, r)
         truncated = (self.steps >= self.max_steps) & ~terminated
@@ -581,6 +696,7 @@ class SwimmerCore:
             "distance": dist,
             "heading": self.heading(),
             "diverged": self.diverged.copy(),
+            "self_contact": self.contact.copy(),
             "time": self.t.copy(),
         }
         return {"reward": r, "terminated": terminated, "truncated": truncated, "vbar": vbar, "info": info}
@@ -590,7 +706,8 @@ class SwimmerCore:
         return _wrap((self.y[:, :self.n] - self.eta).mean(axis=1))
 
     def vbar(self) -> np.ndarray:
-        """Velocity averaged over the last nominal gait period (N, 2), global frame."""
+        """The reward's speed average (N, 2), global frame: a second-order exponential average of the
+        period-mean velocity with mean delay ``speed_tau`` (default 6 nominal gait periods)."""
         return self.vbar_last
 
     def observe(self, rngs=None, idx: np.ndarray | None = None) -> np.ndarray:

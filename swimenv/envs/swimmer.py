@@ -93,7 +93,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | 0 … n-2          | joint angles relative to nominal, phi_j - phi_eta,j (rad)            | -2 pi    | 2 pi    |
     | n-1 … 2n-2       | link angular velocities theta_dot_i (rad/s)                          | -max_rate| max_rate|
     | 2n-1, 2n         | centre-of-mass velocity along / across the target direction (m/s)   | -max_speed | max_speed |
-    | 2n+1, 2n+2       | the same, averaged over the last nominal gait period: the reward's v̄ | -max_speed | max_speed |
+    | 2n+1, 2n+2       | the same, averaged over ~``speed_tau`` (see Rewards): the reward's v̄  | -max_speed | max_speed |
     | 2n+3             | heading error: mean link angle minus nominal, wrapped (rad)         | -pi      | pi      |
     | 2n+4, 2n+5       | sin, cos of ``phase_clock`` x time (only with ``phase_clock``)      | -1       | 1       |
 
@@ -113,9 +113,14 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
       of the period-mean torque divided by dt);
     * c_ref: the optimal mean cost of the globally optimal gait for this body, cost and target
       speed (``swimenv.gait.solve_gait``, amplitude bound 10, computed once and cached);
-    * v̄: the centre-of-mass velocity averaged over the last nominal gait period (2 pi/omega*,
-      rounded to whole steps; the history starts as if the body had moved at its initial
-      velocity), so the oscillation within a stroke is not punished; v_target = (target_speed, 0).
+    * v̄: the centre-of-mass velocity averaged by two exponential stages in cascade (a critically
+      damped second-order average with mean delay ``speed_tau``, default 6 nominal gait periods,
+      6 x 2 pi/omega* = 0.95 s for the Jellyfish power gait): w <- w + alpha (v_step - w),
+      v̄ <- v̄ + alpha (w - v̄), alpha = 1 - exp(-2 dt/tau), v_step the exact mean velocity of the
+      control period; both stages start at the initial velocity. The average is frequency-neutral: a
+      periodic gait on target on average pays a speed term below 1% of its cost term at any
+      frequency from 1/2 to 2x the nominal one (tests/test_env_rules.py), so the reward ranks gaits
+      of any frequency by their cost, as the nonlinear optimiser does; v_target = (target_speed, 0).
 
     Defaults w_cost = 1, w_speed = 50: on the bilinear body the cost grows about linearly with
     the speed at a fixed gait shape, so the reward's optimum lies at ~99% of the target speed with
@@ -129,7 +134,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     ``info`` (floats, SI): ``cost_rate`` (c̄), ``v_x``, ``v_y`` (mean over the control period),
     ``power`` (mean net joint power theta_dot^T B_a u, W), ``positive_power`` (joint work counted
     without regeneration, sum_j max(phi_dot_j u_j, 0), W), ``distance`` (displacement along the
-    target direction since the reset, m), ``heading`` (rad), ``diverged`` (bool), ``time`` (s).
+    target direction since the reset, m), ``heading`` (rad), ``diverged`` (bool), ``self_contact``
+    (bool), ``time`` (s).
 
     ## Starting State
 
@@ -144,7 +150,13 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
        above ``max_speed`` (1 m/s, ten times the target), or a joint bent past ``joint_limit``
        (0.9 pi rad, where neighbouring links would fold onto each other). The state is frozen at
        its last finite value, so the observation is finite.
-    2. Truncation: ``episode_seconds`` (2 s, ~12 periods of the power gait) of simulated time.
+    2. Termination (``info["self_contact"] = True``), with the same penalty: at the end of a control
+       period two non-adjacent links (segments i, j with j >= i + 2, the links' centre lines) are
+       closer than ``contact_clearance`` (default half a link length, 2.98 mm for the leech body):
+       the body would pass through itself. The same rule, in both dynamics (the bilinear state is
+       the same link angles), constrains the nonlinear gait optimiser
+       (:class:`swimenv.model.contact.TaskRules` defines both rules once).
+    3. Truncation: ``episode_seconds`` (2 s, ~12 periods of the power gait) of simulated time.
 
     ## Arguments
 
@@ -174,6 +186,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `reset_noise`     | float         | `0.01`        | initial noise (rad, relative speed) |
     | `servo_kp`, `servo_kd`, `servo_margin` | float | 3e-5, 9e-8, 2 | servo gains and set-point range margin |
     | `joint_limit`, `max_rate`, `max_speed` | float | 0.9 pi, 500, 1 | divergence limits |
+    | `contact_clearance` | float       | `None`        | self-contact rule (m): smallest distance of non-adjacent links; None = half a link length, 0 = off |
+    | `speed_tau`       | float         | `None`        | time constant of the reward's speed average (s); None = 6 nominal gait periods |
     | `c_ref`, `gait_omega` | float     | `None`        | override the solver's optimal mean cost / frequency (with `torque_limit`, the solver is not called) |
     | `render_mode`     | str           | `None`        | `"rgb_array"` (and `"human"` where a display exists) |
 
@@ -242,7 +256,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
         n = c.n
         v = c.y[0, 2 * n + 2:]
         return {"cost_rate": 0.0, "v_x": float(v[0]), "v_y": float(v[1]), "power": 0.0, "positive_power": 0.0,
-                "distance": 0.0, "heading": float(c.heading()[0]), "diverged": False, "time": 0.0}
+                "distance": 0.0, "heading": float(c.heading()[0]), "diverged": False, "self_contact": False,
+                "time": 0.0}
 
     def step(self, action):
         a = validate_actions(action, (self.core.l,))

@@ -29,7 +29,8 @@ from swimenv.envs.swimmer import validate_actions
 
 __all__ = ["SwimmerVectorEnv"]
 
-_INFO_KEYS = ("cost_rate", "v_x", "v_y", "power", "positive_power", "distance", "heading", "diverged", "time")
+_INFO_KEYS = ("cost_rate", "v_x", "v_y", "power", "positive_power", "distance", "heading", "diverged", "self_contact",
+              "time")
 
 
 class SwimmerVectorEnv(CoreProperties, VectorEnv):
@@ -117,7 +118,8 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
         z = np.zeros(self.num_envs)
         info = {"cost_rate": z, "v_x": v[:, 0].copy(), "v_y": v[:, 1].copy(), "power": z.copy(),
                 "positive_power": z.copy(), "distance": (c.y[:, 2 * n:2 * n + 2] - c.com0) @ c.direction,
-                "heading": c.heading(), "diverged": c.diverged.copy(), "time": c.t.copy()}
+                "heading": c.heading(), "diverged": c.diverged.copy(), "self_contact": c.contact.copy(),
+                "time": c.t.copy()}
         return self._with_masks(info)
 
     def _with_masks(self, info: dict) -> dict:
