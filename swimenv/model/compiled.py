@@ -1,0 +1,695 @@
+"""The compiled twin of the simulation core's control step (numba), beside the numpy reference.
+
+One kernel call advances N bodies by one control period: the ``S`` RK4 substeps, the servo PD at
+every RK4 stage, the RK4-stage-weighted integrals of the cost integrand, the joint power, the
+positive joint power and the torque, and the divergence guard with freezing, exactly as
+:meth:`swimenv.envs.core.SwimmerCore.step` (numpy) does them, for both dynamics:
+
+* the nonlinear eq. (1) (:class:`swimenv.model.chain.Chain`) with its structure used rather than
+  dense algebra: F = M^-1 B T^-1 A^T L and H = L A T^-1 A^T L are never formed, their mat-vecs are
+  an O(n) solve with the constant tridiagonal T = B^T M^-1 B (factored once, LDL^T), and the
+  theta_ddot solve is the Woodbury form of :mod:`swimenv.model.fast` (a banded SPD system of
+  half-bandwidth 3 in the joint constraint forces, Cholesky-factored per body in O(n));
+  one sin/cos per link per stage (the 36 distinct values at n = 18);
+* the bilinear eq. (3) (:class:`swimenv.model.bilinear.BilinearModel`): dense mat-vecs with its
+  coefficients (they are dense), the stiffness K = B K_J B^T as the tridiagonal it is.
+
+Also compiled: the inverse dynamics (the left side of eq. (1), first row, and of eq. (3)) that the
+expert's feedforward calls every step, and the self-contact clearance of
+:mod:`swimenv.model.contact` (the smallest distance between non-adjacent link segments).
+
+Everything is ``@njit(cache=True)``: a second process loads the machine code from
+``__pycache__`` instead of compiling. ``error_model="numpy"`` gives IEEE results (a NaN, not an
+exception) where the numpy code would produce them, so a diverging body is detected the same way.
+Imports numpy and numba only; the numpy code stays the readable reference and the tests compare
+the two (``tests/test_backend.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["COST_CODES", "pack_chain", "pack_bilinear", "control_step", "derivative", "inverse_dynamics_nonlinear",
+           "inverse_dynamics_bilinear", "min_clearance"]
+
+_JIT = dict(cache=True, error_model="numpy", boundscheck=False, nogil=True)
+
+COST_CODES = {"perturbation": 0, "joint_deflection": 1, "bending_rate": 2, "torque": 3, "torque_rate": 4,
+              "power": 5}
+
+# rows of the per-link constant table ``vec`` (n columns; per-joint rows use the first n-1 or n-2)
+_INVM, _L, _INVJ, _CT, _CN, _CR, _W, _KJ, _DJ, _TC, _TINVD, _TDIAG, _TOFF, _ETA, _E00, _E01, _J = range(17)
+_NROWS = 17
+
+
+def pack_chain(chain, eta) -> np.ndarray:
+    """The constant table of a :class:`~swimenv.model.chain.Chain` for the kernels, (17, n) float64.
+
+    :param chain: the body's model.
+    :param eta: the nominal link angles (n,) (the bilinear model's expansion point; the nonlinear
+        kernel reads only the chain rows).
+    """
+    n = chain.n
+    m = chain.m_i
+    v = np.zeros((_NROWS, n))
+    v[_INVM] = 1.0 / m
+    v[_L] = chain.l_i
+    v[_INVJ] = 1.0 / chain.J
+    v[_J] = chain.J
+    v[_CT], v[_CN], v[_CR] = chain.ct, chain.cn, chain.cr
+    v[_W] = chain.l_i ** 2 / chain.J
+    v[_KJ, :n - 1] = chain.body.joint_stiffness
+    v[_DJ, :n - 1] = chain.body.joint_damping
+    # T = B^T M^-1 B, tridiagonal (n-1)x(n-1): diagonal and the off-diagonal T[k, k+1]
+    tdiag = 1.0 / m[:-1] + 1.0 / m[1:]
+    toff = -1.0 / m[1:-1]
+    v[_TDIAG, :n - 1] = tdiag
+    v[_TOFF, :n - 2] = toff
+    # LDL^T of T: d_0 = T_00, c_k = T[k, k+1] / d_k, d_{k+1} = T_{k+1,k+1} - c_k T[k, k+1]
+    d = np.empty(n - 1)
+    c = np.empty(max(n - 2, 0))
+    d[0] = tdiag[0]
+    for k in range(n - 2):
+        c[k] = toff[k] / d[k]
+        d[k + 1] = tdiag[k + 1] - c[k] * toff[k]
+    v[_TC, :n - 2] = c
+    v[_TINVD, :n - 1] = 1.0 / d
+    v[_ETA] = eta
+    return v
+
+
+def pack_bilinear(bm):
+    """The coefficients of a :class:`~swimenv.model.bilinear.BilinearModel` for the kernels.
+
+    Returns ``(mats, C1, C2, E0, C0)``: mats = stack(J^-1, D, Lam_1, Lam_2, J) (5, n, n), C1
+    (2, 2, n), C2 (2, 2, n, n), E0 (n, 2), C0 (2, 2), all C-contiguous float64.
+    """
+    mats = np.ascontiguousarray(np.stack([bm._Jinv, bm.D, bm.Lam[0], bm.Lam[1], bm.J]))
+    return (mats, np.ascontiguousarray(bm.C1), np.ascontiguousarray(bm.C2), np.ascontiguousarray(bm.E0),
+            np.ascontiguousarray(bm.C0))
+
+
+# ----------------------------------------------------------------------------- structured products
+@njit(**_JIT)
+def _tri_solve2(vec, r1, r2, nj):
+    """Solve T q = r for two right-hand sides in place (LDL^T of the constant tridiagonal T)."""
+    tc = vec[_TC]
+    ti = vec[_TINVD]
+    for k in range(1, nj):
+        r1[k] -= tc[k - 1] * r1[k - 1]
+        r2[k] -= tc[k - 1] * r2[k - 1]
+    r1[nj - 1] *= ti[nj - 1]
+    r2[nj - 1] *= ti[nj - 1]
+    for k in range(nj - 2, -1, -1):
+        r1[k] = r1[k] * ti[k] - tc[k] * r1[k + 1]
+        r2[k] = r2[k] * ti[k] - tc[k] * r2[k + 1]
+
+
+@njit(**_JIT)
+def _AtL2(vec, x1, x2, r1, r2, n):
+    """r = A^T L x (r_k = l_k x_k + l_{k+1} x_{k+1}) for two vectors."""
+    l_ = vec[_L]
+    for k in range(n - 1):
+        r1[k] = l_[k] * x1[k] + l_[k + 1] * x1[k + 1]
+        r2[k] = l_[k] * x2[k] + l_[k + 1] * x2[k + 1]
+
+
+@njit(**_JIT)
+def _LA2(vec, q1, q2, o1, o2, n):
+    """o = L A q ((A q)_i = q_{i-1} + q_i, q_{-1} = q_{n-1} = 0) for two vectors."""
+    l_ = vec[_L]
+    o1[0] = l_[0] * q1[0]
+    o2[0] = l_[0] * q2[0]
+    for i in range(1, n - 1):
+        o1[i] = l_[i] * (q1[i - 1] + q1[i])
+        o2[i] = l_[i] * (q2[i - 1] + q2[i])
+    o1[n - 1] = l_[n - 1] * q1[n - 2]
+    o2[n - 1] = l_[n - 1] * q2[n - 2]
+
+
+@njit(**_JIT)
+def _F2(vec, x1, x2, o1, o2, r1, r2, n):
+    """o = F x, F = M^-1 B T^-1 A^T L, for two vectors ((B q)_i = q_i - q_{i-1})."""
+    _AtL2(vec, x1, x2, r1, r2, n)
+    _tri_solve2(vec, r1, r2, n - 1)
+    im = vec[_INVM]
+    o1[0] = r1[0] * im[0]
+    o2[0] = r2[0] * im[0]
+    for i in range(1, n - 1):
+        o1[i] = (r1[i] - r1[i - 1]) * im[i]
+        o2[i] = (r2[i] - r2[i - 1]) * im[i]
+    o1[n - 1] = -r1[n - 2] * im[n - 1]
+    o2[n - 1] = -r2[n - 2] * im[n - 1]
+
+
+@njit(**_JIT)
+def _FT2(vec, x1, x2, o1, o2, r1, r2, n):
+    """o = F^T x = L A T^-1 B^T M^-1 x for two vectors."""
+    im = vec[_INVM]
+    for k in range(n - 1):
+        r1[k] = x1[k] * im[k] - x1[k + 1] * im[k + 1]
+        r2[k] = x2[k] * im[k] - x2[k + 1] * im[k + 1]
+    _tri_solve2(vec, r1, r2, n - 1)
+    _LA2(vec, r1, r2, o1, o2, n)
+
+
+@njit(**_JIT)
+def _H2(vec, x1, x2, o1, o2, r1, r2, n):
+    """o = H x, H = L A T^-1 A^T L, for two vectors."""
+    _AtL2(vec, x1, x2, r1, r2, n)
+    _tri_solve2(vec, r1, r2, n - 1)
+    _LA2(vec, r1, r2, o1, o2, n)
+
+
+@njit(**_JIT)
+def _applied_nl(vec, th, dth, vx, vy, s, c, rhs, wk, n):
+    """Eq. (1), first row, without inertia and input: rhs = -G theta_dot^2 - d - k - R^T Gamma (...).
+
+    Fills s, c (sin, cos of theta) and rhs (n,); returns the total drag on the centre of mass
+    (sum fx, sum fy). ``wk`` is scratch of at least 10 rows of n.
+    """
+    a1, a2, f1, f2, r1, r2, fx, fy, g1, g2 = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5], wk[6], wk[7], wk[8], wk[9]
+    for i in range(n):
+        s[i] = math.sin(th[i])
+        c[i] = math.cos(th[i])
+        a1[i] = s[i] * dth[i]
+        a2[i] = c[i] * dth[i]
+    # link velocities E v + L_theta theta_dot: xd = vx + F (s dth), yd = vy - F (c dth)
+    _F2(vec, a1, a2, f1, f2, r1, r2, n)
+    ct, cn, cr = vec[_CT], vec[_CN], vec[_CR]
+    sfx = 0.0
+    sfy = 0.0
+    for i in range(n):
+        xd = vx + f1[i]
+        yd = vy - f2[i]
+        vt = c[i] * xd + s[i] * yd
+        vn = -s[i] * xd + c[i] * yd
+        ft = ct[i] * vt
+        fn = cn[i] * vn
+        fx[i] = c[i] * ft - s[i] * fn
+        fy[i] = s[i] * ft + c[i] * fn
+        sfx += fx[i]
+        sfy += fy[i]
+    _FT2(vec, fx, fy, g1, g2, r1, r2, n)  # on_theta = s F^T fx - c F^T fy + cr dth
+    for i in range(n):
+        w = dth[i] * dth[i]
+        a1[i] = c[i] * w
+        a2[i] = s[i] * w
+    _H2(vec, a1, a2, f1, f2, r1, r2, n)  # Coriolis: s H (c w) - c H (s w)
+    for i in range(n):
+        on_theta = s[i] * g1[i] - c[i] * g2[i] + cr[i] * dth[i]
+        rhs[i] = -(s[i] * f1[i] - c[i] * f2[i]) - on_theta
+    # springs and dampers, k = B K_J B^T theta, d = B D_J B^T theta_dot: (B t)_i = t_i - t_{i-1}
+    kj, dj = vec[_KJ], vec[_DJ]
+    prev = 0.0
+    for k in range(n - 1):
+        t = kj[k] * (th[k] - th[k + 1]) + dj[k] * (dth[k] - dth[k + 1])
+        rhs[k] -= t - prev
+        prev = t
+    rhs[n - 1] += prev
+    return sfx, sfy
+
+
+@njit(**_JIT)
+def _solve_mass(vec, s, c, rhs, out, band, lam, n):
+    """theta_ddot = J_theta^-1 rhs by Woodbury (swimenv.model.fast): banded Cholesky, half-bandwidth 3.
+
+    ``band`` is (2(n-1), 4) scratch for the lower band (band[j, d] = A[j, j - d]), ``lam``
+    (2(n-1),) scratch for the right-hand side and the solution.
+    """
+    m = 2 * (n - 1)
+    w, ij, l_ = vec[_W], vec[_INVJ], vec[_L]
+    td, to = vec[_TDIAG], vec[_TOFF]
+    for k in range(n - 1):
+        ws0 = w[k] * s[k] * s[k]
+        wc0 = w[k] * c[k] * c[k]
+        wsc0 = w[k] * s[k] * c[k]
+        ws1 = w[k + 1] * s[k + 1] * s[k + 1]
+        wc1 = w[k + 1] * c[k + 1] * c[k + 1]
+        wsc1 = w[k + 1] * s[k + 1] * c[k + 1]
+        j = 2 * k
+        band[j, 0] = td[k] + ws0 + ws1
+        band[j + 1, 0] = td[k] + wc0 + wc1
+        band[j + 1, 1] = wsc0 + wsc1
+        band[j, 3] = 0.0
+        if k > 0:  # coupling to joint k-1 through link k: T[k-1, k] I + w_k g_k g_k^T
+            band[j, 1] = wsc0
+            band[j, 2] = to[k - 1] + ws0
+            band[j + 1, 2] = to[k - 1] + wc0
+            band[j + 1, 3] = wsc0
+        else:
+            band[j, 1] = 0.0
+            band[j, 2] = 0.0
+            band[j + 1, 2] = 0.0
+            band[j + 1, 3] = 0.0
+        # right-hand side U^T J^-1 rhs
+        z0 = l_[k] * rhs[k] * ij[k]
+        z1 = l_[k + 1] * rhs[k + 1] * ij[k + 1]
+        lam[j] = s[k] * z0 + s[k + 1] * z1
+        lam[j + 1] = c[k] * z0 + c[k + 1] * z1
+    # Cholesky in band storage: L[j, j - d] = band[j, d]
+    for j in range(m):
+        for d in range(3, 0, -1):
+            k = j - d
+            if k < 0:
+                continue
+            acc = band[j, d]
+            for p in range(max(0, j - 3), k):
+                acc -= band[j, j - p] * band[k, k - p]
+            band[j, d] = acc / band[k, 0]
+        acc = band[j, 0]
+        for p in range(max(0, j - 3), j):
+            acc -= band[j, j - p] * band[j, j - p]
+        band[j, 0] = math.sqrt(acc)
+    for j in range(m):  # L x = b
+        acc = lam[j]
+        for p in range(max(0, j - 3), j):
+            acc -= band[j, j - p] * lam[p]
+        lam[j] = acc / band[j, 0]
+    for j in range(m - 1, -1, -1):  # L^T x = b
+        acc = lam[j]
+        for p in range(j + 1, min(m, j + 4)):
+            acc -= band[p, p - j] * lam[p]
+        lam[j] = acc / band[j, 0]
+    # theta_ddot = z - J^-1 U lam, (A lam)_i = lam_{i-1} + lam_i
+    for i in range(n):
+        als = 0.0
+        alc = 0.0
+        if i > 0:
+            als += lam[2 * (i - 1)]
+            alc += lam[2 * (i - 1) + 1]
+        if i < n - 1:
+            als += lam[2 * i]
+            alc += lam[2 * i + 1]
+        out[i] = rhs[i] * ij[i] - l_[i] * (s[i] * als + c[i] * alc) * ij[i]
+
+
+@njit(**_JIT)
+def _joint_torque(u, act, rhs, n):
+    """rhs += B_a u ((B x)_i = x_i - x_{i-1} over the actuated joints)."""
+    for a in range(act.shape[0]):
+        j = act[a]
+        rhs[j] += u[a]
+        rhs[j + 1] -= u[a]
+
+
+@njit(**_JIT)
+def _cpq(C0, C1, C2, vt, p, q, n):
+    """Entry (p, q) of C_vt = C0 + C1 . vt + vt^T C2 vt (eq. 3)."""
+    acc = C0[p, q]
+    for k in range(n):
+        row = 0.0
+        for m in range(n):
+            row += C2[p, q, k, m] * vt[m]
+        acc += (C1[p, q, k] + row) * vt[k]
+    return acc
+
+
+@njit(**_JIT)
+def _deriv(dyn, vec, mats, C1, C2, E0, C0, mass, act, y, u, dy, wk, band, lam, n):
+    """dy = f(y, u): the state derivative [theta_dot, theta_ddot, v, v_dot] of eq. (1) (dyn 0) or
+    eq. (3) (dyn 1) for one body."""
+    th = y[0:n]
+    dth = y[n:2 * n]
+    vx = y[2 * n + 2]
+    vy = y[2 * n + 3]
+    s, c, rhs = wk[10], wk[11], wk[12]
+    if dyn == 0:
+        sfx, sfy = _applied_nl(vec, th, dth, vx, vy, s, c, rhs, wk, n)
+        _joint_torque(u, act, rhs, n)
+        _solve_mass(vec, s, c, rhs, dy[n:2 * n], band, lam, n)
+        dvx = -sfx / mass
+        dvy = -sfy / mass
+    else:
+        # eq. (3): J vt_ddot = -D vt_dot - K vt - L_vt v + B u;  m v_dot = -(E_vt^T vt_dot + C_vt v)
+        eta, kj = vec[_ETA], vec[_KJ]
+        vt = s
+        lv0, lv1 = wk[0], wk[1]
+        for i in range(n):
+            vt[i] = th[i] - eta[i]
+        Jinv, D, Lam0, Lam1 = mats[0], mats[1], mats[2], mats[3]
+        for i in range(n):
+            a0 = 0.0
+            a1 = 0.0
+            dd = 0.0
+            for k in range(n):
+                a0 += Lam0[i, k] * vt[k]
+                a1 += Lam1[i, k] * vt[k]
+                dd += D[i, k] * dth[k]
+            lv0[i] = a0
+            lv1[i] = a1
+            rhs[i] = -dd - (a0 * vx + a1 * vy)
+        prev = 0.0
+        for k in range(n - 1):
+            t = kj[k] * (vt[k] - vt[k + 1])
+            rhs[k] -= t - prev
+            prev = t
+        rhs[n - 1] += prev
+        _joint_torque(u, act, rhs, n)
+        for i in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += Jinv[i, k] * rhs[k]
+            dy[n + i] = acc
+        e0 = 0.0
+        e1 = 0.0
+        for i in range(n):
+            e0 += (E0[i, 0] + lv0[i]) * dth[i]
+            e1 += (E0[i, 1] + lv1[i]) * dth[i]
+        dvx = -(e0 + _cpq(C0, C1, C2, vt, 0, 0, n) * vx + _cpq(C0, C1, C2, vt, 0, 1, n) * vy) / mass
+        dvy = -(e1 + _cpq(C0, C1, C2, vt, 1, 0, n) * vx + _cpq(C0, C1, C2, vt, 1, 1, n) * vy) / mass
+    for i in range(n):
+        dy[i] = dth[i]
+    dy[2 * n] = vx
+    dy[2 * n + 1] = vy
+    dy[2 * n + 2] = dvx
+    dy[2 * n + 3] = dvy
+
+
+@njit(**_JIT)
+def _servo(y, sp, act, kp, kd, lim, u, n):
+    """u = clip(kp (sp - phi_a) - kd phi_a_dot, -lim, lim) (NaN passes, as np.clip)."""
+    for a in range(act.shape[0]):
+        j = act[a]
+        phi = y[j] - y[j + 1]
+        dphi = y[n + j] - y[n + j + 1]
+        x = kp * (sp[a] - phi) - kd * dphi
+        if x > lim[a]:
+            x = lim[a]
+        elif x < -lim[a]:
+            x = -lim[a]
+        u[a] = x
+
+
+@njit(**_JIT)
+def _integrands(cost, y, u, eta, act, n):
+    """(cost integrand (Table I, not torque_rate), joint power, positive joint power) at one state."""
+    p = 0.0
+    pp = 0.0
+    for a in range(act.shape[0]):
+        j = act[a]
+        pj = (y[n + j] - y[n + j + 1]) * u[a]
+        p += pj
+        if pj > 0.0:
+            pp += pj
+    cval = 0.0
+    if cost == 0:
+        for i in range(n):
+            d = y[i] - eta[i]
+            cval += d * d
+    elif cost == 1:
+        for i in range(n - 1):
+            d = (y[i] - eta[i]) - (y[i + 1] - eta[i + 1])
+            cval += d * d
+    elif cost == 2:
+        for i in range(n - 1):
+            d = y[n + i] - y[n + i + 1]
+            cval += d * d
+    elif cost == 3:
+        for a in range(u.shape[0]):
+            cval += u[a] * u[a]
+    elif cost == 5:
+        cval = p
+    return cval, p, pp
+
+
+@njit(**_JIT)
+def _bad(y, n, max_rate, max_speed, joint_limit):
+    """The divergence guard of SwimmerCore._bad for one state."""
+    for i in range(y.shape[0]):
+        if not math.isfinite(y[i]):
+            return True
+    for i in range(n):
+        if abs(y[n + i]) > max_rate:
+            return True
+    vx = y[2 * n + 2]
+    vy = y[2 * n + 3]
+    if vx * vx + vy * vy > max_speed * max_speed:
+        return True
+    for i in range(n - 1):
+        if abs(y[i] - y[i + 1]) > joint_limit:
+            return True
+    return False
+
+
+@njit(**_JIT)
+def control_step(y0, action, alive, prev_u, prev_valid, vec, mats, C1, C2, E0, C0, act, jl, sc):
+    """Advance N bodies by one control period (the substep loop of SwimmerCore.step, compiled).
+
+    :param y0: (N, 2n+4) states [theta, theta_dot, com, v] at the start of the period (not modified).
+    :param action: (N, l) actions in [-1, 1].
+    :param alive: (N,) bool, bodies to commit (the others keep y0, their prev_u and prev_valid).
+    :param prev_u, prev_valid: (N, l) the last substep's mean torque of the previous period, (N,) bool.
+    :param vec: :func:`pack_chain`; ``mats, C1, C2, E0, C0``: :func:`pack_bilinear` (any shapes for dyn 0).
+    :param act: (l,) int64 actuated joint indices.
+    :param jl: (3, l) torque limits, servo ranges, nominal actuated joint angles phi_eta_a.
+    :param sc: float64 scalars [dyn (0 nonlinear, 1 bilinear), mode (0 torque, 1 servo), cost code,
+        S, h, dt, kp, kd, max_rate, max_speed, joint_limit, mass].
+    :returns: (y (N, 2n+4), prev_u (N, l), prev_valid (N,), diverged now (N,), out (3, N): mean joint
+        power, mean positive joint power, cost rate), as SwimmerCore.step's numpy loop computes them.
+    """
+    N, ny = y0.shape
+    n = (ny - 4) // 2
+    l_ = act.shape[0]
+    dyn = int(sc[0])
+    mode = int(sc[1])
+    cost = int(sc[2])
+    S = int(sc[3])
+    h, dt, kp, kd = sc[4], sc[5], sc[6], sc[7]
+    max_rate, max_speed, joint_limit, mass = sc[8], sc[9], sc[10], sc[11]
+    lim, srange, phi_eta_a = jl[0], jl[1], jl[2]
+    eta = vec[_ETA]
+    y_out = np.empty((N, ny))
+    pu_out = prev_u.copy()
+    pv_out = prev_valid.copy()
+    div_out = np.zeros(N, dtype=np.bool_)
+    out = np.empty((3, N))
+    wk = np.empty((13, n))
+    band = np.empty((2 * (n - 1), 4))
+    lam = np.empty(2 * (n - 1))
+    k1, k2, k3, k4 = np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny)
+    yb, ys, yn = np.empty(ny), np.empty(ny), np.empty(ny)
+    ust = np.empty((4, l_))
+    ucmd = np.empty(l_)
+    sp = np.empty(l_)
+    ubar = np.empty(l_)
+    ulast = np.empty(l_)
+    cst = np.empty(4)
+    pst = np.empty(4)
+    ppst = np.empty(4)
+    half = 0.5 * h
+    h6 = h / 6.0
+    servo = mode == 1
+    for b in range(N):
+        for a in range(l_):
+            if servo:
+                sp[a] = phi_eta_a[a] + action[b, a] * srange[a]
+            else:
+                ucmd[a] = action[b, a] * lim[a]
+            ulast[a] = prev_u[b, a]
+        for i in range(ny):
+            yb[i] = y0[b, i]
+        div = False
+        valid = prev_valid[b]
+        acc_c = 0.0
+        acc_p = 0.0
+        acc_pp = 0.0
+        for _s in range(S):
+            for st in range(4):
+                # the stage state: y, y + h/2 k1, y + h/2 k2, y + h k3 (non-finite entries -> 0)
+                if st == 0:
+                    for i in range(ny):
+                        ys[i] = yb[i]
+                else:
+                    kk = k1 if st == 1 else (k2 if st == 2 else k3)
+                    fac = h if st == 3 else half
+                    for i in range(ny):
+                        x = yb[i] + fac * kk[i]
+                        ys[i] = x if math.isfinite(x) else 0.0
+                us = ust[st]
+                if servo:
+                    _servo(ys, sp, act, kp, kd, lim, us, n)
+                else:
+                    for a in range(l_):
+                        us[a] = ucmd[a]
+                kd_ = k1 if st == 0 else (k2 if st == 1 else (k3 if st == 2 else k4))
+                _deriv(dyn, vec, mats, C1, C2, E0, C0, mass, act, ys, us, kd_, wk, band, lam, n)
+                cst[st], pst[st], ppst[st] = _integrands(cost, ys, us, eta, act, n)
+            for i in range(ny):
+                yn[i] = yb[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i])
+            # stage-weighted means over the substep
+            acc_p += (((pst[0] + 2.0 * pst[1]) + 2.0 * pst[2]) + pst[3]) / 6.0
+            acc_pp += (((ppst[0] + 2.0 * ppst[1]) + 2.0 * ppst[2]) + ppst[3]) / 6.0
+            for a in range(l_):
+                ubar[a] = (((ust[0, a] + 2.0 * ust[1, a]) + 2.0 * ust[2, a]) + ust[3, a]) / 6.0
+            if cost == 4:
+                # torque rate on the RK4 grid: du_s = (ubar_s - ubar_{s-1}) / h, 0 right after a reset
+                r = 0.0
+                if valid:
+                    for a in range(l_):
+                        du = (ubar[a] - ulast[a]) / h
+                        r += du * du
+                acc_c += r
+            else:
+                acc_c += (((cst[0] + 2.0 * cst[1]) + 2.0 * cst[2]) + cst[3]) / 6.0
+            for a in range(l_):
+                ulast[a] = ubar[a]
+            valid = True
+            if not div:
+                if _bad(yn, n, max_rate, max_speed, joint_limit):
+                    div = True
+                else:
+                    for i in range(ny):
+                        yb[i] = yn[i]
+        power = acc_p / S
+        if not servo:  # exact mean power of a held torque: u . (phi(t+dt) - phi(t)) / dt
+            pw = 0.0
+            for a in range(l_):
+                j = act[a]
+                pw += ((yb[j] - y0[b, j]) - (yb[j + 1] - y0[b, j + 1])) * ucmd[a]
+            power = pw / dt
+        out[0, b] = power
+        out[1, b] = acc_pp / S
+        out[2, b] = power if cost == 5 else acc_c / S
+        if alive[b]:
+            for i in range(ny):
+                y_out[b, i] = yb[i]
+            for a in range(l_):
+                pu_out[b, a] = ulast[a]
+            pv_out[b] = True
+            div_out[b] = div
+        else:
+            for i in range(ny):
+                y_out[b, i] = y0[b, i]
+    return y_out, pu_out, pv_out, div_out, out
+
+
+# ----------------------------------------------------------------------------- checks and the expert
+@njit(**_JIT)
+def derivative(y, u, vec, mats, C1, C2, E0, C0, act, dyn, mass):
+    """The state derivatives (N, 2n+4) of eq. (1) (dyn 0) or eq. (3) (dyn 1) under torques u (N, l)."""
+    N, ny = y.shape
+    n = (ny - 4) // 2
+    out = np.empty((N, ny))
+    wk = np.empty((13, n))
+    band = np.empty((2 * (n - 1), 4))
+    lam = np.empty(2 * (n - 1))
+    for b in range(N):
+        _deriv(dyn, vec, mats, C1, C2, E0, C0, mass, act, y[b], u[b], out[b], wk, band, lam, n)
+    return out
+
+
+@njit(**_JIT)
+def inverse_dynamics_nonlinear(theta, dtheta, ddtheta, v, vec, pinv):
+    """Actuated joint torques pinv(B_a) tau (N, l) with tau the left side of eq. (1), first row:
+    J_theta theta_ddot + G theta_dot^2 + d + k + R^T Gamma (R theta_dot + N v)."""
+    N, n = theta.shape
+    l_ = pinv.shape[0]
+    u = np.empty((N, l_))
+    wk = np.empty((13, n))
+    s, c, rhs, tau = wk[10], wk[11], wk[12], np.empty(n)
+    a1, a2, h1, h2 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    r1, r2 = np.empty(n), np.empty(n)
+    Jd = vec[_J]
+    for b in range(N):
+        _applied_nl(vec, theta[b], dtheta[b], v[b, 0], v[b, 1], s, c, rhs, wk, n)
+        dd = ddtheta[b]
+        for i in range(n):
+            a1[i] = s[i] * dd[i]
+            a2[i] = c[i] * dd[i]
+        _H2(vec, a1, a2, h1, h2, r1, r2, n)  # J_theta x = J x + S H S x + C H C x
+        for i in range(n):
+            tau[i] = Jd[i] * dd[i] + s[i] * h1[i] + c[i] * h2[i] - rhs[i]
+        for a in range(l_):
+            acc = 0.0
+            for i in range(n):
+                acc += pinv[a, i] * tau[i]
+            u[b, a] = acc
+    return u
+
+
+@njit(**_JIT)
+def inverse_dynamics_bilinear(vt, dvt, ddvt, v, mats, kj, pinv):
+    """Actuated joint torques pinv(B_a) (J vt_ddot + D vt_dot + K vt + L_vt v) (N, l), eq. (3)."""
+    N, n = vt.shape
+    l_ = pinv.shape[0]
+    u = np.empty((N, l_))
+    tau = np.empty(n)
+    D, Lam0, Lam1, J = mats[1], mats[2], mats[3], mats[4]
+    for b in range(N):
+        for i in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += J[i, k] * ddvt[b, k] + D[i, k] * dvt[b, k] + (Lam0[i, k] * v[b, 0] + Lam1[i, k] * v[b, 1]) * vt[b, k]
+            tau[i] = acc
+        prev = 0.0
+        for k in range(n - 1):
+            t = kj[k] * (vt[b, k] - vt[b, k + 1])
+            tau[k] += t - prev
+            prev = t
+        tau[n - 1] -= prev
+        for a in range(l_):
+            acc = 0.0
+            for i in range(n):
+                acc += pinv[a, i] * tau[i]
+            u[b, a] = acc
+    return u
+
+
+@njit(**_JIT)
+def min_clearance(theta, vec):
+    """Smallest distance between non-adjacent link segments (links i, j >= i + 2), (N,) in m: the
+    twin of :func:`swimenv.model.contact.min_clearance` (inf for n < 3)."""
+    N, n = theta.shape
+    out = np.empty(N)
+    im, l_ = vec[_INVM], vec[_L]
+    xs = np.empty(n + 1)
+    ys = np.empty(n + 1)
+    cx, cy = np.empty(n), np.empty(n)
+    r1, r2 = np.empty(n), np.empty(n)
+    cs, sn = np.empty(n), np.empty(n)
+    for b in range(N):
+        for i in range(n):
+            cs[i] = math.cos(theta[b, i])
+            sn[i] = math.sin(theta[b, i])
+        # link centres x = -F cos(theta), y = -F sin(theta) (centre of mass at the origin)
+        _F2(vec, cs, sn, cx, cy, r1, r2, n)
+        for i in range(n):
+            xs[i] = -cx[i] - l_[i] * cs[i]
+            ys[i] = -cy[i] - l_[i] * sn[i]
+        xs[n] = -cx[n - 1] + l_[n - 1] * cs[n - 1]
+        ys[n] = -cy[n - 1] + l_[n - 1] * sn[n - 1]
+        best = np.inf
+        for i in range(n):
+            for j in range(i + 2, n):
+                p0x, p0y = xs[i], ys[i]
+                d1x, d1y = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
+                q0x, q0y = xs[j], ys[j]
+                d2x, d2y = xs[j + 1] - xs[j], ys[j + 1] - ys[j]
+                rx, ry = p0x - q0x, p0y - q0y
+                a = d1x * d1x + d1y * d1y
+                e = d2x * d2x + d2y * d2y
+                f = d2x * rx + d2y * ry
+                cc = d1x * rx + d1y * ry
+                bb = d1x * d2x + d1y * d2y
+                den = a * e - bb * bb
+                s = 0.0
+                if den > 1e-14 * a * e:
+                    s = min(max((bb * f - cc * e) / den, 0.0), 1.0)
+                t = (bb * s + f) / e
+                if t < 0.0:
+                    t = 0.0
+                    s = min(max(-cc / a, 0.0), 1.0)
+                elif t > 1.0:
+                    t = 1.0
+                    s = min(max((bb - cc) / a, 0.0), 1.0)
+                dx = p0x + s * d1x - (q0x + t * d2x)
+                dy = p0y + s * d1y - (q0y + t * d2y)
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < best:
+                    best = d
+        out[b] = best
+    return out
