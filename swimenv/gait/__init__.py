@@ -11,6 +11,14 @@ from swimenv.gait.lemma import (
     UnboundedObjectiveError,
     lemma2,
 )
+from swimenv.gait.nonlinear import (
+    NonlinearGait,
+    UnreachableTargetError,
+    clear_nonlinear_cache,
+    profile_similarity,
+    solve_nonlinear_gait,
+)
+from swimenv.gait.periodic import PeriodicProblem, PeriodicSolveError
 from swimenv.gait.solver import (
     DEFAULT_GRID_POINTS,
     DEFAULT_OMEGA_RANGE,
@@ -32,6 +40,13 @@ __all__ = [
     "GaitSolution",
     "InfeasibleConstraintError",
     "Lemma2Result",
+    "NonlinearGait",
+    "PeriodicProblem",
+    "PeriodicSolveError",
+    "UnreachableTargetError",
+    "clear_nonlinear_cache",
+    "profile_similarity",
+    "solve_nonlinear_gait",
     "SymmetryError",
     "UnboundedObjectiveError",
     "clear_cache",
