@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "render": "swimenv.commands.render",
     "train": "swimenv.commands.train",
     "evaluate": "swimenv.commands.evaluate",
+    "tune": "swimenv.commands.tune",
 }
 
 

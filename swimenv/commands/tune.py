@@ -1,0 +1,63 @@
+"""``swimenv tune``: an Optuna hyperparameter search through rl-zoo's optimiser (:mod:`swimenv.rl.tune`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+NAME = "tune"
+HELP = ("Search an algorithm's hyperparameters with Optuna (rl-baselines3-zoo's samplers, pruning on the "
+        "evaluation reward). Workers that share --storage and --study-name share one study; the best trial is "
+        "written as a baselines/ YAML entry.")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from swimenv.commands.train import parse_kv  # noqa: F401  (same KEY=VALUE syntax as train)
+
+    p.add_argument("--env", required=True, help="Gymnasium id, e.g. swimenv/Jellyfish-v0")
+    p.add_argument("--cost", default=None, help="Table I cost (default: the env's, power)")
+    p.add_argument("--mode", default="torque", choices=["torque", "servo"], help="the env's action mode")
+    p.add_argument("--algo", default="ppo", help="algorithm with a baselines/<algo>.yml and an rl-zoo sampler")
+    p.add_argument("--trials", type=int, default=10, help="trials this worker runs")
+    p.add_argument("--timesteps", type=int, default=100_000, help="env steps per trial")
+    p.add_argument("--storage", default="sqlite:///tune.db",
+                   help="Optuna storage: an SQLAlchemy URL (sqlite:///tune.db, postgresql://user:pw@host/db) or a "
+                        "JournalStorage file ending in .log")
+    p.add_argument("--study-name", default=None, help="study name (default: <env>-<mode>-<cost>-<algo>)")
+    p.add_argument("--n-jobs", type=int, default=1, help="parallel trials in this worker")
+    p.add_argument("--n-evaluations", type=int, default=4, help="evaluations per trial (pruning points)")
+    p.add_argument("--eval-episodes", type=int, default=2, help="episodes per evaluation")
+    p.add_argument("--n-startup-trials", type=int, default=5, help="random trials before the TPE sampler")
+    p.add_argument("--sampler", default="tpe", choices=["tpe", "random", "cmaes"], help="Optuna sampler")
+    p.add_argument("--pruner", default="median", choices=["median", "halving", "none"], help="Optuna pruner")
+    p.add_argument("--seed", type=int, default=0, help="seed of the training envs")
+    p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="extra env kwarg (repeatable)")
+    p.add_argument("--hyper", action="append", metavar="KEY=VALUE",
+                   help="a hyperparameter fixed for every trial (repeatable), e.g. --hyper n_envs=4")
+    p.add_argument("--config", default=None, help="hyperparameter YAML (default: baselines/<algo>.yml)")
+    p.add_argument("--log-folder", default="runs/tune", help="rl-zoo's log folder")
+    p.add_argument("--config-out", default=None,
+                   help="where to write the best trial's entry (default: <log-folder>/<study>/best_<study>.yml)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from dataclasses import asdict
+
+    from swimenv.commands.train import parse_kv
+    from swimenv.rl.tune import tune
+
+    res = tune(args.env, cost=args.cost, mode=args.mode, algo=args.algo, trials=args.trials,
+               timesteps=args.timesteps, storage=args.storage, study_name=args.study_name, n_jobs=args.n_jobs,
+               n_evaluations=args.n_evaluations, eval_episodes=args.eval_episodes,
+               n_startup_trials=args.n_startup_trials, sampler=args.sampler, pruner=args.pruner, seed=args.seed,
+               env_kwargs=parse_kv(args.env_kwarg), hyper=parse_kv(args.hyper), config=args.config,
+               log_folder=args.log_folder, config_out=args.config_out)
+    if args.json:
+        print(json.dumps(asdict(res), default=str))
+    else:
+        print(f"study {res.study_name} on {res.storage}: {res.n_trials} trials ({res.n_complete} complete); "
+              f"best #{res.best_number} reward {res.best_value}; entry {res.entry_key} -> {res.config_out}")
+    return 0
