@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "train": "swimenv.commands.train",
     "evaluate": "swimenv.commands.evaluate",
     "tune": "swimenv.commands.tune",
+    "demos": "swimenv.commands.demos",
 }
 
 
