@@ -13,6 +13,7 @@ mirror-symmetric ones with all joints actuated, DESIGN.md section 7).
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,14 +70,53 @@ class GaitReference:
         return self.eta + g, dg, ddg
 
 
-def feedforward_torque(model: Chain | BilinearModel, ref: GaitReference, t, v) -> np.ndarray:
+_KERNEL_CONSTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _compiled_inverse_dynamics(model: Chain | BilinearModel):
+    """The compiled inverse dynamics (swimenv.model.compiled) bound to ``model``, or None without numba."""
+    fn = _KERNEL_CONSTS.get(model)
+    if fn is None:
+        try:
+            from swimenv.model import compiled as cm
+        except ImportError:  # pragma: no cover - numba is a core dependency
+            return None
+        ch = model.chain if isinstance(model, BilinearModel) else model
+        pinv = np.ascontiguousarray(ch.B_act_pinv)
+        if isinstance(model, BilinearModel):
+            vec = cm.pack_chain(ch, model.eta)
+            mats, kj, eta = cm.pack_bilinear(model)[0], np.ascontiguousarray(vec[7]), model.eta
+
+            def fn(th, dth, ddth, v):
+                return cm.inverse_dynamics_bilinear(th - eta, dth, ddth, v, mats, kj, pinv)
+        else:
+            vec = cm.pack_chain(ch, np.zeros(ch.n))
+
+            def fn(th, dth, ddth, v):
+                return cm.inverse_dynamics_nonlinear(th, dth, ddth, v, vec, pinv)
+        _KERNEL_CONSTS[model] = fn
+    return fn
+
+
+def feedforward_torque(model: Chain | BilinearModel, ref: GaitReference, t, v, backend: str = "numba") -> np.ndarray:
     """Actuated joint torques (N, l) that realise the reference at times t (N,) with velocity v (N, 2).
 
     For a :class:`Chain`: the inverse dynamics of eq. (1); for a :class:`BilinearModel`: of
     eq. (3), u = pinv(B_a) (J vartheta_ddot + D vartheta_dot + K vartheta + L_vartheta v).
+
+    :param backend: ``"numba"`` (the compiled inverse dynamics of :mod:`swimenv.model.compiled`,
+        when numba imports) or ``"numpy"`` (the reference formulas); they agree to ~1e-15
+        (tests/test_backend.py).
     """
+    if backend not in ("numba", "numpy"):
+        raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
     th, dth, ddth = ref.at(t)
     v = np.atleast_2d(v)
+    fn = _compiled_inverse_dynamics(model) if backend == "numba" else None
+    if fn is not None:
+        f = np.ascontiguousarray
+        return fn(f(th, dtype=float), f(dth, dtype=float), f(ddth, dtype=float),
+                  f(np.broadcast_to(v, th.shape[:1] + (2,)), dtype=float))
     if isinstance(model, BilinearModel):
         vt = th - model.eta
         tau = ddth @ model.J.T + dth @ model.D.T + vt @ model.K.T + np.einsum("inm,bm,bi->bn", model.Lam, vt, v)
