@@ -109,8 +109,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
         r = -w_cost * c̄ / c_ref - w_speed * |v̄ - v_target|^2 / |v_target|^2,
 
     * c̄: the Table I integrand of ``cost`` averaged over the control period (integrated with the
-      trajectory by RK4, i.e. at its stages with its weights; exact for power under a held torque; for ``torque_rate`` the rate is the change
-      of the period-mean torque divided by dt);
+      trajectory by RK4, i.e. at its stages with its weights; exact for power under a held torque;
+      for ``torque_rate`` see below);
     * c_ref: the optimal mean cost of the globally optimal gait for this body, cost and target
       speed (``swimenv.gait.solve_gait``, amplitude bound 10, computed once and cached);
     * v̄: the centre-of-mass velocity averaged by two exponential stages in cascade (a critically
@@ -121,6 +121,14 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
       periodic gait on target on average pays a speed term below 1% of its cost term at any
       frequency from 1/2 to 2x the nominal one (tests/test_env_rules.py), so the reward ranks gaits
       of any frequency by their cost, as the nonlinear optimiser does; v_target = (target_speed, 0).
+
+    Torque rate (``cost="torque_rate"``), measured alike in both action modes: on the RK4 grid
+    with the torque held piecewise over each RK4 step h. With ū_s the RK4-stage-weighted mean
+    torque of substep s, du_s = (ū_s - ū_{s-1}) / h (ū_{-1} the last substep's of the previous
+    period; 0 for the first substep after a reset), and c̄ is the mean of |du_s|^2 over the
+    period's substeps. In torque mode (one 1 ms RK4 step per period) this is the change of the
+    held torque over dt; in servo mode (twenty 0.25 ms steps) it sees the torque's motion inside
+    the period.
 
     Defaults w_cost = 1, w_speed = 50: on the bilinear body the cost grows about linearly with
     the speed at a fixed gait shape, so the reward's optimum lies at ~99% of the target speed with
@@ -189,6 +197,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `contact_clearance` | float       | `None`        | self-contact rule (m): smallest distance of non-adjacent links; None = half a link length, 0 = off |
     | `speed_tau`       | float         | `None`        | time constant of the reward's speed average (s); None = 6 nominal gait periods |
     | `c_ref`, `gait_omega` | float     | `None`        | override the solver's optimal mean cost / frequency (with `torque_limit`, the solver is not called) |
+    | `backend`         | str           | `None`        | `"numba"`: the compiled control step (:mod:`swimenv.model.compiled`, default when numba imports); `"numpy"`: the reference code; they agree to ~1e-11 |
     | `render_mode`     | str           | `None`        | `"rgb_array"` (and `"human"` where a display exists) |
 
     With rl-zoo: ``python -m rl_zoo3.train --algo ppo --env swimenv/Jellyfish-v0
@@ -196,7 +205,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
 
     ## Vectorized environment
 
-    A native vector env steps all N bodies as one batched numpy computation, with the same
+    A native vector env steps all N bodies as one batched computation (one compiled kernel call
+    per step with ``backend="numba"``, batched numpy with ``"numpy"``), with the same
     trajectories as N single envs seeded ``seed, seed + 1, ...``:
 
     ```python

@@ -1,5 +1,7 @@
-"""The native vector env, :class:`SwimmerVectorEnv`: N swimmers stepped as one batched numpy
-computation (the ``vector_entry_point`` of ``swimenv/Jellyfish-v0`` and ``swimenv/Leech-v0``).
+"""The native vector env, :class:`SwimmerVectorEnv`: N swimmers stepped as one batched
+computation (the ``vector_entry_point`` of ``swimenv/Jellyfish-v0`` and ``swimenv/Leech-v0``):
+one call of the compiled control step (``backend="numba"``, the default when numba imports) or
+batched numpy (``backend="numpy"``, the reference).
 
     >>> import gymnasium as gym, swimenv
     >>> envs = gym.make_vec("swimenv/Jellyfish-v0", num_envs=256, vectorization_mode="vector_entry_point")
@@ -40,7 +42,7 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
     :param autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``SAME_STEP`` (or their
         string values); ``DISABLED`` leaves resets to the caller (``reset(options={"reset_mask": m})``).
     :param render_mode: ``"rgb_array"``: ``render()`` returns a tuple of frames, one per sub-env.
-    :param kwargs: the swimmer arguments (cost, dynamics, action_mode, ...).
+    :param kwargs: the swimmer arguments (cost, dynamics, action_mode, backend, ...).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
