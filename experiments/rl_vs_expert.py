@@ -175,12 +175,18 @@ def _trace_summary(tr: dict, dt: float, period: float, points: int = 400) -> dic
     return {"t": [float(t[i]) for i in idx], "vbar_x": [float(vbar[i]) for i in idx]}
 
 
+def _rel(path) -> str:
+    """A path as recorded: relative to the repository root (relative paths only in records)."""
+    return os.path.relpath(Path(path).resolve(), REPO)
+
+
 def evaluate_to(path: Path, policy: str, env_id: str, env_overrides: dict, episodes: int) -> dict:
     from swimenv.rl.evaluate import evaluate_policy_spec, write_json_atomic
 
     res = evaluate_policy_spec(policy, env_id, episodes=episodes, seed=1000, env_overrides=env_overrides,
                                return_traces=True)
     traces = res.pop("traces")
+    res["policy"] = _rel(policy) if policy not in ("expert", "expert-matched") else policy
     period = 2 * math.pi / res["expert_reference"]["gait_omega"]
     res["speed_trace"] = _trace_summary(traces[0], res["control_dt"], period)
     write_json_atomic(path, res)
@@ -457,7 +463,9 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
     clean = [{k: v for k, v in r.items() if k != "_evals"} for r in rows]
     from swimenv.rl.evaluate import write_json_atomic
 
-    write_json_atomic(out / "rl_vs_expert.json", {"config": asdict(cfg), "rows": clean,
+    conf = asdict(cfg)
+    conf.update(out=_rel(cfg.out), runs=_rel(cfg.runs))  # records hold no machine's absolute paths
+    write_json_atomic(out / "rl_vs_expert.json", {"config": conf, "rows": clean,
                                                   "generated": time.strftime("%Y-%m-%d %H:%M:%S")})
     with open(out / "rl_vs_expert.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_COLS, extrasaction="ignore")

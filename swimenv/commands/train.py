@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 
 NAME = "train"
 HELP = ("Train a Stable-Baselines3 agent (PPO) on a swimmer env with the hyperparameters of "
@@ -44,8 +45,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="extra env kwarg (repeatable)")
     p.add_argument("--hyper", action="append", metavar="KEY=VALUE",
                    help="override a hyperparameter of the entry (repeatable), e.g. --hyper n_steps=512")
-    p.add_argument("--eval-freq", type=int, default=None, help="evaluate every N env steps")
-    p.add_argument("--save-freq", type=int, default=None, help="checkpoint every N env steps")
+    p.add_argument("--eval-freq", type=int, default=None,
+                   help="evaluate every N env steps of the run, across resumes (0: never; default: the entry's)")
+    p.add_argument("--save-freq", type=int, default=None,
+                   help="checkpoint at the first rollout boundary N env steps after the last (default: the entry's)")
+    p.add_argument("--save-seconds", type=float, default=300.0,
+                   help="... or this many seconds of wall time after it (SIGTERM / SIGINT also checkpoint)")
     p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1)")
@@ -56,13 +61,18 @@ def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from dataclasses import asdict
 
-    from swimenv.rl.train import train
+    from swimenv.rl.train import TrainingInterrupted, train
 
-    res = train(args.env, mode=args.mode, algo=args.algo, cost=args.cost, dynamics=args.dynamics,
-                timesteps=args.timesteps, seed=args.seed, out=args.out, resume=args.resume, n_envs=args.n_envs,
-                config=args.config, env_overrides=parse_kv(args.env_kwarg), hyper_overrides=parse_kv(args.hyper),
-                eval_freq=args.eval_freq, save_freq=args.save_freq, n_eval_episodes=args.eval_episodes,
-                progress_bar=not args.no_progress, verbose=args.verbose)
+    try:
+        res = train(args.env, mode=args.mode, algo=args.algo, cost=args.cost, dynamics=args.dynamics,
+                    timesteps=args.timesteps, seed=args.seed, out=args.out, resume=args.resume, n_envs=args.n_envs,
+                    config=args.config, env_overrides=parse_kv(args.env_kwarg),
+                    hyper_overrides=parse_kv(args.hyper), eval_freq=args.eval_freq, save_freq=args.save_freq,
+                    save_seconds=args.save_seconds, n_eval_episodes=args.eval_episodes,
+                    progress_bar=not args.no_progress, verbose=args.verbose)
+    except TrainingInterrupted as exc:
+        print(f"swimenv train: {exc}", file=sys.stderr)
+        return 128 + exc.signum
     if args.json:
         print(json.dumps(asdict(res)))
     elif res.already_done:

@@ -228,6 +228,23 @@ class Hyperparams:
         """A copy with top-level fields replaced; unknown names go to ``algo_kwargs``."""
         fields = {f for f in self.__dataclass_fields__}
         top = {k: v for k, v in changes.items() if k in fields}
+        for k in ("policy_kwargs", "normalize_kwargs", "env_kwargs"):
+            if k in top:  # "dict(net_arch=[16])" as in the YAML
+                top[k] = parse_dict_string(top[k])
+        if "vec_env_wrapper" in top:
+            top["vec_env_wrapper"] = _parse_wrappers(top["vec_env_wrapper"])
+        for k in ("n_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "save_freq"):
+            if k in top:
+                v = top[k]
+                if isinstance(v, str):
+                    try:
+                        v = float(v)
+                    except ValueError:
+                        raise ValueError(f"hyperparameter {k} must be a number, got {top[k]!r}") from None
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or v in (float("inf"), -float("inf")) \
+                        or int(v) != v:
+                    raise ValueError(f"hyperparameter {k} must be an integer, got {top[k]!r}")
+                top[k] = int(v)
         algo = {k: v for k, v in changes.items() if k not in fields}
         new = dict(self.__dict__)
         new.update(top)

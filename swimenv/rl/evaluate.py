@@ -39,12 +39,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from swimenv.rl.records import ALGOS, _jsonable, latest_checkpoint, make_venv, wrap_mode, write_json_atomic
 
 __all__ = [
     "TRANSIENT_SECONDS",
@@ -56,6 +57,7 @@ __all__ = [
     "gait_spectrum",
     "run_episodes",
     "summarize",
+    "write_json_atomic",
 ]
 
 TRANSIENT_SECONDS = 0.5
@@ -306,8 +308,6 @@ def resolve_model_path(spec: str) -> tuple[Path, Path | None, Path | None]:
     if not p.exists():
         raise FileNotFoundError(f"policy file not found: {spec}")
     if p.is_dir():
-        from swimenv.rl.train import latest_checkpoint
-
         cands = [p / "model.zip", p / "best" / "model.zip"]
         ck = latest_checkpoint(p)
         if ck is not None:
@@ -336,8 +336,6 @@ def load_sb3_model(model_path: Path, algo: str = "ppo", device: str = "cpu"):
     """Load an SB3 model, turning every failure into a one-line :class:`PolicyLoadError`."""
     import zipfile
 
-    from swimenv.rl.train import ALGOS
-
     if not model_path.is_file():
         raise FileNotFoundError(f"policy file not found: {model_path}")
     if not zipfile.is_zipfile(model_path):
@@ -361,8 +359,6 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
     import os as _os
 
     _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from swimenv.rl.train import make_venv, wrap_mode
-
     if episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {episodes}")
     if not (np.isfinite(transient) and transient >= 0):
@@ -432,27 +428,3 @@ def load_vecnormalize(path: Path, venv):
     vn.training = False
     vn.norm_reward = False
     return vn
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    return obj
-
-
-def write_json_atomic(path: str | os.PathLike, data) -> None:
-    """Write JSON via a temporary file and os.replace (a reader never sees a partial file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w") as fh:
-        json.dump(_jsonable(data), fh, indent=1, allow_nan=True)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)

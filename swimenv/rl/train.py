@@ -6,88 +6,123 @@
       -> [residual mode: ResidualVecEnv, expert + bounded correction]  -> VecMonitor  -> VecNormalize
 
 trains with the hyperparameters of ``baselines/<algo>.yml`` (rl-zoo format, entry ``<id>:<mode>``
-or ``<id>``, see :mod:`swimenv.rl.config`), and writes into ``OUT``::
+or ``<id>``, see :mod:`swimenv.rl.config`), and writes the records of :mod:`swimenv.rl.records`
+into ``OUT`` (run.json, checkpoints/, best/, eval.csv, monitor/, tb/, model.zip, result.json).
+Nothing is written before every argument has been checked (env kwargs by building the envs,
+hyperparameter names against the algorithm's signature).
 
-    run.json                      what was trained: env id, env kwargs, mode, seed, hyperparameters
-    checkpoints/latest.json       -> the last checkpoint (written last, atomically)
-    checkpoints/step_<N>.zip      model            } saved side by side, each through a temporary
-    checkpoints/step_<N>.vecnormalize.pkl  stats    } file and os.replace (the two newest are kept)
-    best/model.zip (+ .vecnormalize.pkl)    best deterministic evaluation so far
-    model.zip (+ .vecnormalize.pkl)         the final model (at the end of the budget)
-    eval.csv                      learning curve: reward and physical metrics of each evaluation
-    monitor/<k>.monitor.csv       training episodes (one file per session)
-    tb/                           TensorBoard logs (continued on resume)
-    result.json                   written when the budget is reached: steps, wall time, steps/s
+Checkpoints are taken between rollouts (after a rollout's update, before the next rollout), so
+a checkpoint holds exactly the work done and a resumed run takes the same rollouts as an
+uninterrupted one: it ends at the same step count however often it was killed. One is taken
+at the first rollout boundary after ``save_freq`` env steps or ``save_seconds`` of wall time
+(default 300 s) since the last, and one at the end. SIGTERM or SIGINT lets the current rollout
+finish, checkpoints, and stops (:class:`TrainingInterrupted`); a second signal stops at once.
+The two newest checkpoints are kept.
 
-A run killed at any point leaves ``checkpoints/latest.json`` pointing at a complete checkpoint,
-and logs that are flushed after every line. ``resume=True`` continues from it (same TensorBoard
-run, same eval.csv, remaining budget only); a finished run is not retrained.
+``resume=True`` continues from the newest checkpoint whose files are complete; if the newest is
+damaged it says so and falls back to the older one. It never restarts silently: a record that
+cannot be read (run.json, a checkpoint with no valid fallback) is a :class:`RecordError` that names
+the file and the fix; a run stopped before its first checkpoint restarts from step 0 with a line
+that says so. The learning curve (eval.csv), the evaluation schedule (every ``eval_freq`` env
+steps of the run, counted over all sessions; 0 = no evaluation), the best model and the
+training-episode logs are cut back to the checkpoint resumed from and continue from there; a
+finished run is not retrained (a run killed after its final model but before result.json is
+finished without training).
 
 torch runs with one thread (``torch.set_num_threads(1)``); set ``OPENBLAS_NUM_THREADS=1`` before
 numpy is imported (the ``swimenv train`` command does).
+
+Loading a checkpoint or model unpickles it: resume and evaluate only runs you trust.
 """
 
 from __future__ import annotations
 
-import csv
-import importlib
-import json
+import inspect
 import math
 import os
-import pickle
+import shutil
+import signal
+import sys
+import threading
 import time
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from swimenv.rl.config import Hyperparams, load_hyperparams
-from swimenv.rl.evaluate import _jsonable, episode_metrics, summarize, write_json_atomic
+from swimenv.rl.evaluate import TRANSIENT_SECONDS, episode_metrics, summarize
+from swimenv.rl.records import (
+    ALGOS,
+    EVAL_CSV_FIELDS,
+    KEEP_CHECKPOINTS,
+    MODES,
+    RecordError,
+    _jsonable,
+    append_csv,
+    check_checkpoint,
+    checkpoint_candidates,
+    checkpoint_record_path,
+    latest_checkpoint,
+    make_venv,
+    mode_env_kwargs,
+    monitor_files,
+    prune_checkpoints,
+    read_json_record,
+    save_pair,
+    stats_path_for,
+    trim_monitors,
+    truncate_csv,
+    wrap_mode,
+    write_json_atomic,
+)
 
 __all__ = [
     "ALGOS",
     "MODES",
+    "SAVE_SECONDS",
+    "RecordError",
     "RunExistsError",
     "TrainResult",
+    "TrainingInterrupted",
     "latest_checkpoint",
     "make_venv",
     "train",
     "wrap_mode",
 ]
 
-MODES = ("torque", "servo", "residual")
-KEEP_CHECKPOINTS = 2
-EVAL_CSV_FIELDS = ("timesteps", "wall_seconds", "mean_reward", "std_reward", "mean_cost", "v_x", "abs_v_y",
-                   "positive_power", "gait_frequency", "success_rate", "diverged_rate")
-
-
-class _LazyAlgos(dict):
-    def __missing__(self, key):
-        if key == "ppo":
-            from stable_baselines3 import PPO
-
-            self[key] = PPO
-            return PPO
-        raise KeyError(f"unknown algorithm {key!r} (supported: ppo)")
-
-
-ALGOS: dict[str, Any] = _LazyAlgos()
+SAVE_SECONDS = 300.0  # default wall-time checkpoint interval (s)
+_ = (EVAL_CSV_FIELDS, KEEP_CHECKPOINTS, mode_env_kwargs)  # re-exported for callers of this module
 
 
 class RunExistsError(ValueError):
     """OUT already holds a run and --resume was not given."""
 
 
+class TrainingInterrupted(Exception):
+    """Training stopped on SIGTERM / SIGINT after checkpointing at the end of a rollout.
+
+    :ivar signum: the signal. :ivar num_timesteps: steps in the checkpoint. :ivar out_dir: the run.
+    """
+
+    def __init__(self, signum: int, num_timesteps: int, out_dir: str) -> None:
+        self.signum = int(signum)
+        self.num_timesteps = int(num_timesteps)
+        self.out_dir = out_dir
+        name = signal.Signals(signum).name if signum in signal.Signals._value2member_map_ else str(signum)
+        super().__init__(f"stopped by {name} at {num_timesteps} steps, checkpoint saved; continue with --resume")
+
+
 @dataclass(frozen=True)
 class TrainResult:
     """What a training call did.
 
-    :ivar out_dir: the run directory. :ivar model_path: the final model (.zip).
-    :ivar num_timesteps: env steps trained in total. :ivar session_timesteps: in this call.
-    :ivar seconds: wall time of this call's learning. :ivar total_seconds: over all sessions.
-    :ivar steps_per_second: session_timesteps / seconds. :ivar resumed: continued a checkpoint.
+    :ivar out_dir: the run directory. :ivar model_path: the final model (.zip), relative to ``out_dir``
+        in result.json. :ivar num_timesteps: env steps trained in total. :ivar session_timesteps: in
+        this call. :ivar seconds: wall time of this call's learning. :ivar total_seconds: over all
+        sessions. :ivar steps_per_second: session_timesteps / seconds. :ivar resumed: continued a checkpoint.
     """
 
     out_dir: str
@@ -101,108 +136,8 @@ class TrainResult:
     already_done: bool = False
 
 
-# ---------------------------------------------------------------------------- environments
-def make_venv(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = None):
-    """An SB3 VecEnv of ``n_envs`` bodies: for swimenv ids the native batched vector env through
-    :func:`swimenv.rl.vec_adapter.make_sb3_vec_env` (one batched call steps all bodies); for other
-    Gymnasium ids (stand-ins in tests) SB3's DummyVecEnv of single envs."""
-    import gymnasium as gym
-
-    import swimenv  # noqa: F401  (registers the ids)
-
-    env_kwargs = dict(env_kwargs or {})
-    n_envs = int(n_envs)
-    if n_envs < 1:
-        raise ValueError(f"n_envs must be >= 1, got {n_envs}")
-    if env_id.startswith("swimenv/"):
-        from swimenv.rl.vec_adapter import make_sb3_vec_env
-
-        venv = make_sb3_vec_env(env_id, num_envs=n_envs, seed=None, **env_kwargs)
-    else:
-        from stable_baselines3.common.vec_env import DummyVecEnv
-
-        venv = DummyVecEnv([lambda: gym.make(env_id, **env_kwargs) for _ in range(n_envs)])
-    venv.seed(int(seed))
-    return venv
-
-
-def _import_dotted(name: str):
-    mod, _, attr = name.rpartition(".")
-    if not mod:
-        raise ValueError(f"wrapper {name!r} must be a dotted 'module.Class' name")
-    try:
-        return getattr(importlib.import_module(mod), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ValueError(f"cannot import wrapper {name!r}: {exc}") from None
-
-
-def wrap_mode(venv, mode: str, wrappers=()):
-    """Apply the entry's ``vec_env_wrapper`` list (residual mode: ResidualVecEnv, added if missing)."""
-    specs = [tuple(w) for w in (wrappers or [])]
-    if mode == "residual" and not any(name.endswith("ResidualVecEnv") for name, _ in specs):
-        specs.append(("swimenv.rl.residual.ResidualVecEnv", {}))
-    for name, kw in specs:
-        cls = _import_dotted(name)
-        venv = cls.from_venv(venv, **kw) if hasattr(cls, "from_venv") else cls(venv, **kw)
-    return venv
-
-
-def mode_env_kwargs(mode: str) -> dict:
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    return {"action_mode": "servo" if mode == "servo" else "torque"}
-
-
-# ---------------------------------------------------------------------------- atomic saving
-def _tmp(path: Path) -> Path:
-    return path.with_name(f".{path.name}.tmp{os.getpid()}")
-
-
-def save_model_atomic(model, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp(path)
-    with open(tmp, "wb") as fh:
-        model.save(fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def save_vecnormalize_atomic(vecnorm, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp(path)
-    with open(tmp, "wb") as fh:
-        pickle.dump(vecnorm, fh)  # exactly what VecNormalize.save does (the wrapped venv is dropped)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def stats_path_for(model_path: Path) -> Path:
-    return model_path.with_name(model_path.name[: -len(".zip")] + ".vecnormalize.pkl")
-
-
-def save_pair(model, vecnorm, model_path: Path) -> None:
-    """Model and its normalization statistics side by side (stats first: the model marks completion)."""
-    if vecnorm is not None:
-        save_vecnormalize_atomic(vecnorm, stats_path_for(model_path))
-    save_model_atomic(model, model_path)
-
-
-def latest_checkpoint(out: str | os.PathLike) -> dict | None:
-    """The record of the last complete checkpoint of a run (absolute paths), or None."""
-    p = Path(out) / "checkpoints" / "latest.json"
-    try:
-        with open(p) as fh:
-            rec = json.load(fh)
-    except (OSError, json.JSONDecodeError):
-        return None
-    base = Path(out) / "checkpoints"
-    rec["model"] = str(base / rec["model"])
-    rec["vecnormalize"] = str(base / rec["vecnormalize"]) if rec.get("vecnormalize") else None
-    if not Path(rec["model"]).is_file():
-        return None
-    return rec
+def _stderr(msg: str) -> None:
+    print(f"swimenv train: {msg}", file=sys.stderr, flush=True)
 
 
 # ---------------------------------------------------------------------------- callbacks
@@ -210,23 +145,39 @@ def _callbacks():
     """Callback classes (defined lazily: they subclass SB3's)."""
     from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
-    class AtomicCheckpointCallback(BaseCallback):
-        """CheckpointCallback with atomic writes, VecNormalize stats side by side, and a pointer file."""
+    class RolloutCheckpointCallback(BaseCallback):
+        """Checkpoints between rollouts (by steps, by wall time, on a signal), atomically, with a
+        per-checkpoint record; stops after checkpointing when a signal arrived."""
 
-        def __init__(self, out: Path, save_freq: int, run_state: dict, keep: int = KEEP_CHECKPOINTS):
+        def __init__(self, out: Path, save_freq: int, save_seconds: float, run_state: dict,
+                     keep: int = KEEP_CHECKPOINTS):
             super().__init__()
+            self.out = out
             self.dir = out / "checkpoints"
-            self.save_freq = max(1, int(save_freq))
+            self.save_freq = int(save_freq)
+            self.save_seconds = float(save_seconds)
             self.keep = keep
             self.run_state = run_state
-            self._last = None
+            self._last_steps = 0
+            self._last_time = 0.0
 
         def _on_training_start(self) -> None:
-            self._last = self.num_timesteps
+            self._last_steps = self.num_timesteps
+            self._last_time = time.perf_counter()
+
+        def _on_rollout_start(self) -> None:
+            # here the previous rollout has been collected *and* learnt from: a consistent state
+            if self.num_timesteps == self._last_steps:
+                return
+            sig = self.run_state.get("signal")
+            due = (self.num_timesteps - self._last_steps >= self.save_freq
+                   or time.perf_counter() - self._last_time >= self.save_seconds)
+            if due or sig is not None:
+                self.save()
+            if sig is not None:
+                raise TrainingInterrupted(sig, self.num_timesteps, str(self.out))
 
         def _on_step(self) -> bool:
-            if self.num_timesteps - self._last >= self.save_freq:
-                self.save()
             return True
 
         def save(self) -> None:
@@ -235,40 +186,55 @@ def _callbacks():
             mp = self.dir / f"step_{n:010d}.zip"
             vn = self.model.get_vec_normalize_env()
             save_pair(self.model, vn, mp)
+            rs = self.run_state
+            mon = rs.get("monitor")
+            mark = None
+            if mon is not None and mon.results_writer is not None:
+                fh = mon.results_writer.file_handler
+                fh.flush()
+                os.fsync(fh.fileno())
+                mark = {"file": Path(fh.name).name, "bytes": int(os.path.getsize(fh.name))}
             rec = {"num_timesteps": n, "model": mp.name, "vecnormalize": stats_path_for(mp).name if vn else None,
-                   "best_mean_reward": self.run_state.get("best_mean_reward"),
-                   "wall_seconds": self.run_state["wall_before"] + (time.perf_counter() - self.run_state["t0"]),
-                   "saved_at": time.strftime("%Y-%m-%dT%H:%M:%S")}
+                   "best_mean_reward": rs.get("best_mean_reward"), "best_timesteps": rs.get("best_timesteps"),
+                   "next_eval": rs.get("next_eval"), "evaluations": rs.get("evaluations", 0),
+                   "wall_seconds": rs["wall_before"] + (time.perf_counter() - rs["t0"]),
+                   "monitor": mark, "saved_at": time.strftime("%Y-%m-%dT%H:%M:%S")}
+            write_json_atomic(checkpoint_record_path(self.dir, n), rec)  # marks the checkpoint complete
             write_json_atomic(self.dir / "latest.json", rec)
-            self._last = n
-            # drop old checkpoints (never the one latest.json points at)
-            olds = sorted(self.dir.glob("step_*.zip"))[: -self.keep]
-            for f in olds:
-                for g in (f, stats_path_for(f)):
-                    try:
-                        g.unlink()
-                    except FileNotFoundError:
-                        pass
+            self._last_steps = n
+            self._last_time = time.perf_counter()
+            oldest = prune_checkpoints(self.dir, self.keep)
+            _prune_best(self.out / "best", oldest)
 
     class SaveBestCallback(BaseCallback):
         """Called by EvalCallback on a new best: save model + stats atomically into OUT/best."""
 
         def __init__(self, out: Path, run_state: dict):
             super().__init__()
-            self.path = out / "best" / "model.zip"
+            self.dir = out / "best"
             self.run_state = run_state
 
         def _on_step(self) -> bool:
-            save_pair(self.model, self.model.get_vec_normalize_env(), self.path)
-            self.run_state["best_mean_reward"] = float(self.parent.best_mean_reward)
+            n = int(self.num_timesteps)
+            vn = self.model.get_vec_normalize_env()
+            reward = float(self.parent.best_mean_reward)
+            save_pair(self.model, vn, self.dir / f"step_{n:010d}.zip")
+            write_json_atomic(self.dir / f"step_{n:010d}.json", {"num_timesteps": n, "mean_reward": reward})
+            save_pair(self.model, vn, self.dir / "model.zip")
+            write_json_atomic(self.dir / "best.json", {"num_timesteps": n, "mean_reward": reward,
+                                                       "model": "model.zip"})
+            self.run_state["best_mean_reward"] = reward
+            self.run_state["best_timesteps"] = n
             return True
 
     class PhysicsEvalCallback(EvalCallback):
-        """EvalCallback that also records the physical metrics of each evaluation (eval.csv, TensorBoard)."""
+        """EvalCallback on the run's step schedule (every ``every`` env steps of the run, counted
+        across sessions), recording the physical metrics of each evaluation (eval.csv, TensorBoard)."""
 
-        def __init__(self, *args, csv_path: Path, run_state: dict, target_speed: float, dt: float,
+        def __init__(self, *args, every: int, csv_path: Path, run_state: dict, target_speed: float, dt: float,
                      transient: float, n_joints: int, **kwargs):
-            super().__init__(*args, **kwargs)
+            super().__init__(*args, eval_freq=0, **kwargs)
+            self.every = int(every)
             self.csv_path = csv_path
             self.run_state = run_state
             self.target_speed = target_speed
@@ -300,15 +266,19 @@ def _callbacks():
                 del self._buf[i]
 
         def _on_step(self) -> bool:
-            evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+            rs = self.run_state
+            evaluating = self.every > 0 and self.num_timesteps >= rs["next_eval"]
+            self.eval_freq = 1 if evaluating else 0  # EvalCallback evaluates when n_calls % eval_freq == 0
             if evaluating:
                 self._buf, self._eps = {}, []
             cont = super()._on_step()
             if evaluating:
+                rs["next_eval"] = (int(self.num_timesteps) // self.every + 1) * self.every
+                rs["evaluations"] = rs.get("evaluations", 0) + 1
                 s = summarize(self._eps) if self._eps else {}
                 rew = [e.episode_reward for e in self._eps] or [self.last_mean_reward]
                 row = {"timesteps": int(self.num_timesteps),
-                       "wall_seconds": self.run_state["wall_before"] + (time.perf_counter() - self.run_state["t0"]),
+                       "wall_seconds": rs["wall_before"] + (time.perf_counter() - rs["t0"]),
                        "mean_reward": float(np.mean(rew)), "std_reward": float(np.std(rew))}
                 for k in EVAL_CSV_FIELDS[4:]:
                     row[k] = s.get(k)
@@ -319,39 +289,109 @@ def _callbacks():
                 self.logger.dump(self.num_timesteps)
             return cont
 
-    return AtomicCheckpointCallback, SaveBestCallback, PhysicsEvalCallback
+    return RolloutCheckpointCallback, SaveBestCallback, PhysicsEvalCallback
 
 
-def append_csv(path: Path, row: dict) -> None:
-    new = not path.exists()
-    with open(path, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=EVAL_CSV_FIELDS)
-        if new:
-            w.writeheader()
-        w.writerow({k: ("" if row.get(k) is None else row[k]) for k in EVAL_CSV_FIELDS})
-        fh.flush()
-        os.fsync(fh.fileno())
+def _best_files(best_dir: Path) -> list[tuple[int, Path]]:
+    out = []
+    if best_dir.is_dir():
+        for f in best_dir.glob("step_*.json"):
+            try:
+                out.append((int(f.stem.split("_")[1]), f))
+            except (IndexError, ValueError):
+                continue
+    return sorted(out)
 
 
-def _truncate_csv(path: Path, max_timesteps: int) -> None:
-    """Drop learning-curve rows written after the checkpoint we resume from."""
-    if not path.exists():
+def _remove_best(best_dir: Path, n: int) -> None:
+    base = best_dir / f"step_{n:010d}"
+    for suffix in (".json", ".zip", ".vecnormalize.pkl"):
+        try:
+            Path(str(base) + suffix).unlink()
+        except FileNotFoundError:
+            pass
+
+
+def _prune_best(best_dir: Path, oldest_checkpoint: int | None) -> None:
+    """Keep the newest best <= the oldest kept checkpoint (a fallback may resume there) and all later."""
+    if oldest_checkpoint is None:
         return
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    keep = [r for r in rows if r.get("timesteps") and int(float(r["timesteps"])) <= max_timesteps]
-    if len(keep) == len(rows):
-        return
-    tmp = _tmp(path)
-    with open(tmp, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=EVAL_CSV_FIELDS)
-        w.writeheader()
-        for r in keep:
-            w.writerow({k: r.get(k, "") for k in EVAL_CSV_FIELDS})
-    os.replace(tmp, path)
+    files = _best_files(best_dir)
+    covered = [n for n, _ in files if n <= oldest_checkpoint]
+    for n in covered[:-1]:
+        _remove_best(best_dir, n)
 
 
-# ---------------------------------------------------------------------------- training
+def _restore_best(best_dir: Path, upto: int) -> tuple[float, int | None]:
+    """Cut the best model back to the evaluations up to step ``upto``; returns (best reward, its step)."""
+    files = _best_files(best_dir)
+    for n, _ in files:
+        if n > upto:
+            _remove_best(best_dir, n)
+    for n, f in reversed([x for x in files if x[0] <= upto]):
+        try:
+            rec = read_json_record(f, "")
+            src = best_dir / f"step_{n:010d}.zip"
+            if not src.is_file():
+                raise RecordError(f"{src}: missing")
+        except RecordError:
+            _remove_best(best_dir, n)
+            continue
+        for a, b in ((src, best_dir / "model.zip"), (stats_path_for(src), stats_path_for(best_dir / "model.zip"))):
+            if a.is_file():
+                tmp = b.with_name(f".{b.name}.tmp{os.getpid()}")
+                shutil.copyfile(a, tmp)
+                os.replace(tmp, b)
+        write_json_atomic(best_dir / "best.json", {"num_timesteps": n, "mean_reward": rec.get("mean_reward"),
+                                                   "model": "model.zip"})
+        return float(rec.get("mean_reward", -math.inf)), n
+    if not files and (best_dir / "model.zip").is_file() and not (best_dir / "best.json").exists():
+        return -math.inf, None  # a run from before best/ kept its history: leave its best model alone
+    for name in ("model.zip", "model.vecnormalize.pkl", "best.json"):
+        try:
+            (best_dir / name).unlink()
+        except FileNotFoundError:
+            pass
+    return -math.inf, None
+
+
+# ---------------------------------------------------------------------------- signals
+class _SignalTrap:
+    """SIGTERM / SIGINT -> ``state["signal"]`` (checkpoint at the end of the rollout); the second
+    signal restores the previous handler and re-raises it (stop at once)."""
+
+    def __init__(self, state: dict) -> None:
+        self.state = state
+        self.old: dict[int, Any] = {}
+
+    def _handler(self, signum, frame):
+        if self.state.get("signal") is not None:
+            self.restore()
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            os.kill(os.getpid(), signum)
+            return
+        self.state["signal"] = signum
+        _stderr(f"{signal.Signals(signum).name}: finishing the current rollout, then checkpointing "
+                "(send it again to stop at once)")
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGTERM, signal.SIGINT):
+                self.old[s] = signal.signal(s, self._handler)
+        return self
+
+    def restore(self) -> None:
+        for s, h in self.old.items():
+            signal.signal(s, h)
+        self.old = {}
+
+    def __exit__(self, *exc):
+        self.restore()
+        return False
+
+
+# ---------------------------------------------------------------------------- hyperparameters
 def resolve_hyperparams(env_id: str, mode: str, *, algo: str = "ppo", config: str | None = None,
                         timesteps: int | None = None, n_envs: int | None = None,
                         overrides: dict | None = None, cost: str | None = None) -> Hyperparams:
@@ -365,13 +405,32 @@ def resolve_hyperparams(env_id: str, mode: str, *, algo: str = "ppo", config: st
     return hp.with_overrides(**ch) if ch else hp
 
 
+def check_algo_kwargs(Algo, algo_kwargs: dict) -> None:
+    """Refuse hyperparameter names the algorithm does not take (one line naming them)."""
+    params = inspect.signature(Algo.__init__).parameters
+    reserved = {"self", "policy", "env", "seed", "tensorboard_log", "verbose", "policy_kwargs", "device"}
+    allowed = sorted(k for k in params if k not in reserved and params[k].kind is not inspect.Parameter.VAR_KEYWORD)
+    bad = sorted(set(algo_kwargs) - set(allowed))
+    if bad:
+        fields = sorted(f for f in Hyperparams.__dataclass_fields__ if f not in ("key", "algo_kwargs"))
+        raise ValueError(f"unknown hyperparameter(s) {', '.join(bad)} for {Algo.__name__} "
+                         f"(entry fields: {', '.join(fields)}; algorithm: {', '.join(allowed)})")
+
+
+def _check_int(name: str, value, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
+# ---------------------------------------------------------------------------- training
 def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | None = None,
           dynamics: str | None = None, timesteps: int | None = None, seed: int = 0, out: str | os.PathLike,
           resume: bool = False, n_envs: int | None = None, config: str | None = None,
           env_overrides: dict | None = None, hyper_overrides: dict | None = None,
-          eval_freq: int | None = None, save_freq: int | None = None, n_eval_episodes: int | None = None,
-          transient: float | None = None, progress_bar: bool = False, verbose: int = 0,
-          device: str = "cpu") -> TrainResult:
+          eval_freq: int | None = None, save_freq: int | None = None, save_seconds: float = SAVE_SECONDS,
+          n_eval_episodes: int | None = None, transient: float | None = None, progress_bar: bool = False,
+          verbose: int = 0, device: str = "cpu", log: Callable[[str], None] | None = None) -> TrainResult:
     """Train (or resume) one agent; see the module docstring for the outputs.
 
     :param env_id: Gymnasium id (``swimenv/Jellyfish-v0`` ...).
@@ -380,21 +439,33 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     :param timesteps: budget (None: the entry's ``n_timesteps``).
     :param env_overrides: further env kwargs (e.g. ``episode_seconds``).
     :param hyper_overrides: hyperparameter overrides (entry fields or algorithm kwargs).
-    :param eval_freq, save_freq: in env steps (None: the entry's).
+    :param eval_freq: evaluate every N env steps of the run (None: the entry's; 0: never).
+    :param save_freq: checkpoint at the first rollout boundary N env steps after the last (None: the entry's).
+    :param save_seconds: ... or this many seconds of wall time after it (default 300).
+    :param log: where the one-line notes go (resume source, fallbacks); default stderr.
+    :raises RunExistsError: OUT holds a run and ``resume`` is False.
+    :raises RecordError: a record in OUT cannot be read (the message names it and the fix).
+    :raises TrainingInterrupted: SIGTERM / SIGINT: checkpointed at the end of the rollout, stopped.
     """
+    log = log or _stderr
     import torch
 
     torch.set_num_threads(1)
     from stable_baselines3.common.callbacks import CallbackList, ProgressBarCallback
+    from stable_baselines3.common.monitor import ResultsWriter
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     out = Path(out)
+    # ---- 1. every argument, before anything is written
     if algo not in ("ppo",):
         raise ValueError(f"--algo must be ppo, got {algo!r}")
+    if mode not in MODES:
+        raise ValueError(f"--mode must be one of {', '.join(MODES)}, got {mode!r}")
     hp = resolve_hyperparams(env_id, mode, algo=algo, config=config, timesteps=timesteps, n_envs=n_envs,
                              overrides=hyper_overrides, cost=cost)
     if hp.n_timesteps < 1:
         raise ValueError(f"--timesteps must be >= 1, got {hp.n_timesteps}")
+    _check_int("n_envs", hp.n_envs, 1)
     env_kwargs = {**hp.env_kwargs, **mode_env_kwargs(mode)}
     if cost is not None:
         env_kwargs["cost"] = cost
@@ -403,32 +474,107 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     env_kwargs.update(env_overrides or {})
     if not env_id.startswith("swimenv/"):  # stand-in envs (tests of the plumbing) take no swimmer kwargs
         env_kwargs = dict(env_overrides or {})
-    eval_freq = int(eval_freq if eval_freq is not None else hp.eval_freq)
-    save_freq = int(save_freq if save_freq is not None else hp.save_freq)
-    n_eval = int(n_eval_episodes if n_eval_episodes is not None else hp.n_eval_episodes)
-    from swimenv.rl.evaluate import TRANSIENT_SECONDS
-
+    eval_freq = _check_int("--eval-freq (0 = no evaluation)", eval_freq if eval_freq is not None else hp.eval_freq, 0)
+    save_freq = _check_int("--save-freq", save_freq if save_freq is not None else hp.save_freq, 1)
+    n_eval = _check_int("--eval-episodes", n_eval_episodes if n_eval_episodes is not None else hp.n_eval_episodes, 1)
+    save_seconds = float(save_seconds)
+    if not save_seconds > 0:
+        raise ValueError(f"--save-seconds must be > 0, got {save_seconds}")
     transient = TRANSIENT_SECONDS if transient is None else float(transient)
+    if not (math.isfinite(transient) and transient >= 0):
+        raise ValueError(f"transient must be >= 0 s, got {transient}")
+    Algo = ALGOS[algo]
+    algo_kwargs = hp.resolved_algo_kwargs()
+    check_algo_kwargs(Algo, algo_kwargs)
+    policy_kwargs = hp.resolved_policy_kwargs() or None
+    gamma = float(algo_kwargs.get("gamma", 0.99))
 
     run_info = {"env_id": env_id, "algo": algo, "mode": mode, "seed": int(seed), "env_kwargs": env_kwargs,
                 "hyperparams": hp.to_json(), "eval_freq": eval_freq, "save_freq": save_freq,
-                "n_eval_episodes": n_eval, "transient": transient}
+                "save_seconds": save_seconds, "n_eval_episodes": n_eval, "transient": transient}
     if env_id.startswith("swimenv/"):
         from swimenv.envs.core import SwimmerConfig
 
         run_info["rk4_step"] = SwimmerConfig.rk4_step_of({**hp.env_kwargs, **env_kwargs})  # it trains with
-    ck = latest_checkpoint(out)
-    result_path = out / "result.json"
-    if (ck is not None or (out / "run.json").exists()) and not resume:
+
+    # ---- 2. what OUT holds (read only)
+    run_path, result_path = out / "run.json", out / "result.json"
+    cands, notes = checkpoint_candidates(out)
+    has_run = run_path.exists() or bool(cands) or bool(notes)
+    if has_run and not resume:
         raise RunExistsError(f"{out} already holds a training run; pass --resume to continue it or choose another --out")
-    if resume and (out / "run.json").exists():
-        with open(out / "run.json") as fh:
-            old = json.load(fh)
+    old = None
+    if resume and run_path.exists():
+        old = read_json_record(run_path, f"restore it, or delete {out} to train from scratch")
         for k in ("env_id", "algo", "mode", "seed"):
             if old.get(k) != run_info[k]:
-                raise ValueError(f"--resume: {out} was trained with {k}={old.get(k)!r}, not {run_info[k]!r}")
+                raise ValueError(f"--resume: {out} was trained with {k}={old.get(k)!r}, not {run_info[k]!r} "
+                                 "(resume with the same arguments, or choose another --out)")
         if _jsonable(old.get("env_kwargs")) != _jsonable(env_kwargs):
             raise ValueError(f"--resume: {out} was trained with env kwargs {old.get('env_kwargs')}, not {env_kwargs}")
+    elif resume and cands:
+        raise RecordError(f"{run_path}: missing beside the checkpoints in {out / 'checkpoints'}; restore it, "
+                          f"or delete {out} to train from scratch")
+    if resume and result_path.exists() and (out / "model.zip").is_file():
+        try:
+            res = read_json_record(result_path, "")
+            if int(res["num_timesteps"]) >= hp.n_timesteps:
+                res = {k: res[k] for k in TrainResult.__dataclass_fields__ if k in res}
+                res.update(out_dir=str(out), model_path=str(out / "model.zip"), already_done=True)
+                return TrainResult(**res)
+        except (RecordError, KeyError, TypeError, ValueError):
+            log(f"{result_path} is unreadable: finishing the run from its last checkpoint")
+
+    # ---- 3. the envs and the model (validates the env kwargs and the hyperparameter values)
+    venv = make_venv(env_id, hp.n_envs, seed, env_kwargs)
+    venv = wrap_mode(venv, mode, hp.vec_env_wrapper)
+    mon = VecMonitor(venv)  # its file is opened once everything has checked out
+    eval_venv = VecMonitor(wrap_mode(make_venv(env_id, n_eval, seed + 10_000, env_kwargs), mode, hp.vec_env_wrapper))
+    ck = None
+    model = None
+    if resume and cands:
+        need_stats = bool(hp.normalize)
+        for i, rec in enumerate(cands):
+            why = check_checkpoint(rec, need_stats)
+            if why is None:
+                try:
+                    v = mon
+                    if need_stats:
+                        v = VecNormalize.load(rec["vecnormalize"], mon)
+                        v.training = True
+                    model = Algo.load(rec["model"], env=v, device=device, tensorboard_log=str(out / "tb"),
+                                      verbose=verbose)
+                    ck = rec
+                    break
+                except Exception as exc:  # noqa: BLE001 - a damaged archive fails in many ways
+                    why = f"{rec['model']}: cannot be loaded ({type(exc).__name__}: {str(exc).splitlines()[0][:120] if str(exc) else ''})"
+            nxt = cands[i + 1] if i + 1 < len(cands) else None
+            if nxt is not None:
+                notes.append(f"checkpoint at {rec['num_timesteps']} steps unusable ({why}); "
+                             f"falling back to the older one at {nxt['num_timesteps']} steps")
+            else:
+                raise RecordError(f"{why}; no other valid checkpoint in {out / 'checkpoints'}: restore it, or delete "
+                                  f"{out / 'checkpoints'} to retrain from step 0")
+    elif resume and notes:
+        raise RecordError(f"{notes[0]}; no valid checkpoint in {out / 'checkpoints'}: restore it, or delete "
+                          f"{out / 'checkpoints'} to retrain from step 0")
+    if model is None:
+        v = VecNormalize(mon, gamma=gamma, **hp.normalize_kwargs) if hp.normalize else mon
+        try:
+            model = Algo(hp.policy, v, seed=int(seed), tensorboard_log=str(out / "tb"), verbose=verbose,
+                         policy_kwargs=policy_kwargs, device=device, **algo_kwargs)
+        except (TypeError, ValueError, AssertionError) as exc:
+            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ValueError(f"bad hyperparameters for {Algo.__name__}: {msg[:300]}") from None
+    venv = model.get_env()
+    if hp.normalize:
+        norm_kw = {k: v for k, v in hp.normalize_kwargs.items() if k not in ("norm_reward", "training")}
+        eval_venv = VecNormalize(eval_venv, gamma=gamma, training=False, norm_reward=False, **norm_kw)
+
+    # ---- 4. write: run.json, then the logs cut back to the checkpoint
+    for n in notes:
+        log(n)
+    if resume and old is not None:
         if "rk4_step" in run_info and old.get("rk4_step") != run_info["rk4_step"]:
             # the env's default integrator step changed (servo: 1 ms -> 0.25 ms); keep the history
             changes = list(old.get("rk4_step_changes", []))
@@ -439,58 +585,50 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
                           f"continues with {run_info['rk4_step']:.3g} s", stacklevel=2)
         elif old.get("rk4_step_changes"):
             run_info["rk4_step_changes"] = old["rk4_step_changes"]
-    if resume and ck is not None and ck["num_timesteps"] >= hp.n_timesteps and (out / "model.zip").is_file():
-        with open(result_path) as fh:
-            res = json.load(fh)
-        return TrainResult(**{**res, "already_done": True})
     out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "run.json", run_info)
-
-    # ---- envs
-    venv = make_venv(env_id, hp.n_envs, seed, env_kwargs)
-    venv = wrap_mode(venv, mode, hp.vec_env_wrapper)
+    write_json_atomic(run_path, run_info)
     mon_dir = out / "monitor"
-    mon_dir.mkdir(exist_ok=True)
-    k = len(list(mon_dir.glob("*.monitor.csv")))
-    venv = VecMonitor(venv, filename=str(mon_dir / f"{k}"))
-    eval_venv = VecMonitor(wrap_mode(make_venv(env_id, n_eval, seed + 10_000, env_kwargs), mode, hp.vec_env_wrapper))
-    Algo = ALGOS[algo]
-    algo_kwargs = hp.resolved_algo_kwargs()
-    gamma = float(algo_kwargs.get("gamma", 0.99))
-    resumed = False
-    wall_before = 0.0
-    best = -math.inf
-    if resume and ck is not None:
-        if hp.normalize:
-            if not ck.get("vecnormalize"):
-                raise ValueError(f"checkpoint {ck['model']} has no normalization statistics")
-            venv = VecNormalize.load(ck["vecnormalize"], venv)
-            venv.training = True
-        model = Algo.load(ck["model"], env=venv, device=device, tensorboard_log=str(out / "tb"),
-                          verbose=verbose)
-        resumed = True
+    wall_before, best, best_at = 0.0, -math.inf, None
+    if ck is not None:
+        S = int(ck["num_timesteps"])
+        log(f"resuming {out} from the checkpoint at {S} steps ({Path(ck['model']).name})")
         wall_before = float(ck.get("wall_seconds") or 0.0)
-        if ck.get("best_mean_reward") is not None:
-            best = float(ck["best_mean_reward"])
-        _truncate_csv(out / "eval.csv", int(ck["num_timesteps"]))
+        if "monitor" in ck:
+            trim_monitors(mon_dir, ck.get("monitor"))
+        truncate_csv(out / "eval.csv", S)
+        best, best_at = _restore_best(out / "best", S)
+        if best == -math.inf and ck.get("best_mean_reward") is not None and (out / "best" / "model.zip").is_file():
+            best = float(ck["best_mean_reward"])  # a run from before best/ kept its history
+        next_eval = (S // eval_freq + 1) * eval_freq if eval_freq > 0 else 0
     else:
-        if hp.normalize:
-            venv = VecNormalize(venv, gamma=gamma, **hp.normalize_kwargs)
-        model = Algo(hp.policy, venv, seed=int(seed), tensorboard_log=str(out / "tb"), verbose=verbose,
-                     policy_kwargs=hp.resolved_policy_kwargs() or None, device=device, **algo_kwargs)
-        if (out / "eval.csv").exists():
-            (out / "eval.csv").unlink()
-    if hp.normalize:
-        norm_kw = {k: v for k, v in hp.normalize_kwargs.items() if k not in ("norm_reward", "training")}
-        eval_venv = VecNormalize(eval_venv, gamma=gamma, training=False, norm_reward=False, **norm_kw)
+        S = 0
+        if resume and has_run:
+            log(f"{out} has no checkpoint yet (stopped before its first one): training from step 0")
+        elif resume:
+            log(f"{out}: nothing to resume, starting a new run")
+        for p in (out / "eval.csv", result_path, out / "model.zip", out / "model.vecnormalize.pkl"):
+            if p.exists():
+                p.unlink()
+        for d in (mon_dir, out / "best", out / "tb"):
+            if d.is_dir():
+                shutil.rmtree(d)
+        next_eval = eval_freq
+    mon_dir.mkdir(exist_ok=True)
+    k = max([i for i, _ in monitor_files(mon_dir)], default=-1) + 1
+    env_spec = getattr(mon.venv, "spec", None)
+    mon.results_writer = ResultsWriter(str(mon_dir / f"{k}"), header={"t_start": mon.t_start,
+                                       "env_id": str(getattr(env_spec, "id", env_id))})
 
-    # ---- callbacks
-    run_state = {"t0": time.perf_counter(), "wall_before": wall_before, "best_mean_reward": None if best == -math.inf else best}
+    # ---- 5. learn
+    run_state = {"t0": time.perf_counter(), "wall_before": wall_before,
+                 "best_mean_reward": None if best == -math.inf else best, "best_timesteps": best_at,
+                 "next_eval": next_eval, "monitor": mon, "signal": None,
+                 "evaluations": int(ck.get("evaluations") or 0) if ck else 0}
     Ckpt, SaveBest, PhysEval = _callbacks()
-    ckpt = Ckpt(out, save_freq, run_state)
+    ckpt = Ckpt(out, save_freq, save_seconds, run_state)
     core = _core_of_venv(eval_venv)
     n_joints = int(core.n - 1) if core is not None else int(eval_venv.observation_space.shape[0])
-    ev = PhysEval(eval_venv, n_eval_episodes=n_eval, eval_freq=max(1, eval_freq // hp.n_envs),
+    ev = PhysEval(eval_venv, every=eval_freq, n_eval_episodes=n_eval,
                   callback_on_new_best=SaveBest(out, run_state), deterministic=True, verbose=0,
                   best_model_save_path=None, log_path=None, csv_path=out / "eval.csv", run_state=run_state,
                   target_speed=float(core.cfg.target_speed) if core is not None else float("nan"),
@@ -504,22 +642,26 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     t0 = time.perf_counter()
     run_state["t0"] = t0
     try:
-        if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=CallbackList(cbs), reset_num_timesteps=not resumed,
-                        tb_log_name=algo, progress_bar=False)
-    except KeyboardInterrupt:
-        ckpt.save()
+        with _SignalTrap(run_state):
+            if remaining > 0:
+                model.learn(total_timesteps=remaining, callback=CallbackList(cbs), reset_num_timesteps=ck is None,
+                            tb_log_name=algo, progress_bar=False)
+    except BaseException:
+        mon.results_writer.close()
         raise
     seconds = time.perf_counter() - t0
-    ckpt.save()
+    if remaining > 0:  # (else the checkpoint resumed from is the final one)
+        ckpt.save()
     vn = model.get_vec_normalize_env()
     final = out / "model.zip"
     save_pair(model, vn, final)
     session = int(model.num_timesteps) - start_steps
     res = TrainResult(out_dir=str(out), model_path=str(final), num_timesteps=int(model.num_timesteps),
                       session_timesteps=session, seconds=seconds, total_seconds=wall_before + seconds,
-                      steps_per_second=session / seconds if seconds > 0 else float("nan"), resumed=resumed)
-    write_json_atomic(result_path, asdict(res))
+                      steps_per_second=session / seconds if seconds > 0 and session > 0 else float("nan"),
+                      resumed=ck is not None)
+    write_json_atomic(result_path, {**asdict(res), "out_dir": ".", "model_path": final.name})  # relative paths
+    mon.results_writer.close()
     venv.close()
     eval_venv.close()
     return res
