@@ -1,4 +1,6 @@
-"""``swimenv solve``: the globally optimal harmonic gait (Theorem 1 with the Pareto amplitude bound)."""
+"""``swimenv solve``: the globally optimal harmonic gait of the bilinear model (Theorem 1 with the Pareto
+amplitude bound), or with ``--model nonlinear`` the least-cost K-harmonic periodic gait of the nonlinear
+model (eq. 1) under the task's rules (:func:`swimenv.gait.nonlinear.solve_nonlinear_gait`)."""
 
 from __future__ import annotations
 
@@ -11,7 +13,9 @@ import numpy as np
 NAME = "solve"
 HELP = ("Solve the optimal harmonic gait of the bilinear model (eq. 3) for a Table I cost at a nominal "
         "posture and speed (Lemma 2 + Theorem 1, amplitude bound by the Pareto weight of Sec. III-C), and "
-        "simulate its enforced-gait velocity on the bilinear and the nonlinear model.")
+        "simulate its enforced-gait velocity on the bilinear and the nonlinear model; with --model nonlinear, "
+        "the least-cost K-harmonic periodic gait of the nonlinear model (eq. 1) at the target speed under the "
+        "env's rules (joint limit, self-contact clearance).")
 
 ENFORCED_STEPS = 500  # RK4 steps per period for the enforced-gait velocity (converged to ~1e-12 m/s)
 
@@ -22,8 +26,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=-0.1, help="nominal signed speed v_x in m/s")
     p.add_argument("--cost", default="power",
                    help="Table I cost: perturbation, joint_deflection, bending_rate, torque, torque_rate, power")
-    p.add_argument("--amplitude-bound", default="10", metavar="A",
-                   help="bound on ||theta_hat||^2 in rad^2 ('none' for no bound)")
+    p.add_argument("--amplitude-bound", default=None, metavar="A",
+                   help="bound on ||theta_hat||^2 in rad^2 ('none' for no bound); default 10 for --model bilinear, "
+                        "none for --model nonlinear")
+    p.add_argument("--model", choices=["bilinear", "nonlinear"], default="bilinear",
+                   help="bilinear: Theorem 1 on eq. (3) (default); nonlinear: the periodic-gait optimiser on eq. (1)")
+    p.add_argument("--dynamics", choices=["nonlinear", "bilinear"], default="nonlinear",
+                   help="with --model nonlinear: the dynamics the optimiser uses (eq. 1, or eq. 3 for the bilinear "
+                        "env's yardstick)")
+    p.add_argument("--harmonics", type=int, default=1, metavar="K", help="with --model nonlinear: harmonics K >= 1")
+    p.add_argument("--starts", default="frequency-scaled,large-slow,asymmetric",
+                   help="with --model nonlinear: comma-separated starts (frequency-scaled, large-slow, asymmetric, "
+                        "amplitude)")
+    p.add_argument("--max-iter", type=int, default=300, help="with --model nonlinear: SLSQP iterations per start")
+    p.add_argument("--joint-limit", type=float, default=None, metavar="RAD",
+                   help="with --model nonlinear: max |phi_j| in rad, in (0, pi] (default 0.9 pi, the env's)")
+    p.add_argument("--contact-clearance", type=float, default=None, metavar="M",
+                   help="with --model nonlinear: min distance of non-adjacent links in m, 0 disables (default "
+                        "half a link length)")
     p.add_argument("--actuated", default="all", help="actuated joints: all, odd, even or 1-based i,j,k")
     p.add_argument("--symmetric", action="store_true", help="restrict to gaits mirror symmetric about the x axis")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
@@ -92,6 +112,76 @@ def solve_record(posture, cost: str, bound: float | None, symmetric: bool, *, ve
     return rec
 
 
+def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *, harmonics: int = 1,
+                     dynamics: str = "nonlinear", rules=None, starts=None, max_iter: int = 300) -> dict:
+    """Solve the nonlinear-model gait and return the JSON record of ``swimenv solve --model nonlinear``.
+
+    Keys of the bilinear record that have no meaning here (lam, beta, one_minus_beta) are None;
+    ``amplitude_sq`` is the amplitude 2 mean |vartheta - mean vartheta|^2, ``constraint_residual`` the
+    relative speed error, ``torque_phasor`` / ``theta_phasor`` the first harmonics of u(t) and theta(t),
+    ``v_nonlinear`` the periodic-mean velocity of the optimised gait on eq. (1) and ``v_bilinear`` that of
+    the same joint angles on eq. (3) (each swapped when ``dynamics="bilinear"``).
+    """
+    from swimenv.gait.nonlinear import solve_nonlinear_gait
+    from swimenv.gait.periodic import PeriodicProblem
+    from swimenv.gait.solver import _as_bilinear
+    from swimenv.model import Chain
+
+    bm = _as_bilinear(posture)
+    from swimenv.gait.nonlinear import DEFAULT_STARTS
+
+    g = solve_nonlinear_gait(posture, cost, harmonics=harmonics, dynamics=dynamics, rules=rules,
+                             amplitude_bound=bound, symmetric=symmetric,
+                             starts=DEFAULT_STARTS if starts is None else tuple(starts), max_iter=max_iter)
+    other = "bilinear" if dynamics == "nonlinear" else "nonlinear"
+    prob = PeriodicProblem(Chain(posture.body), posture.eta, cost, harmonics=g.harmonics, dynamics=other, bilinear=bm)
+    pp = prob.join(g.joint_phasors, g.omega)
+    x, _ = prob.solve(pp)
+    v_other = prob.state(pp, x).v_mean
+    M = g.tau.size
+    u1 = 2.0 * np.fft.fft(g.u, axis=0)[1] / M
+    t = g.tau / g.omega
+    th1 = 2.0 * np.fft.fft(g.theta(t) - posture.eta, axis=0)[1] / M
+    vs = {dynamics: g.v_mean, other: v_other}
+    bound_active = bound is not None and g.amplitude >= bound * (1 - 1e-6)
+    rec = {
+        "model": "nonlinear",
+        "dynamics": dynamics,
+        "harmonics": int(g.harmonics),
+        "cost": g.cost,
+        "posture": posture.name,
+        "links": int(posture.body.n_links),
+        "speed": float(posture.speed),
+        "actuated": [j + 1 for j in posture.body.actuated],
+        "amplitude_bound": bound,
+        "symmetric": bool(symmetric),
+        "omega": g.omega,
+        "period": g.period,
+        "mean_cost": g.mean_cost,
+        "lam": None,
+        "beta": None,
+        "one_minus_beta": None,
+        "bound_active": bool(bound_active),
+        "amplitude_sq": g.amplitude,
+        "mirror_symmetric": bool(g.mirror_symmetric),
+        "constraint_residual": float(abs(g.v_mean[0] - g.target_speed) / abs(g.target_speed)),
+        "v_bilinear": float(vs["bilinear"][0]), "v_nonlinear": float(vs["nonlinear"][0]),
+        "vy_bilinear": float(vs["bilinear"][1]), "vy_nonlinear": float(vs["nonlinear"][1]),
+        "peak_joint_angle": g.peak_joint_angle,
+        "min_clearance": g.min_clearance,
+        "joint_limit": g.joint_limit,
+        "contact_clearance": g.contact_clearance,
+        "rho": g.rho,
+        "kkt_residual": g.kkt_residual,
+        "start": g.start,
+        "torque_phasor": _pairs(u1),
+        "theta_phasor": _pairs(th1),
+        "joint_phasors": [_pairs(row) for row in g.joint_phasors],
+        "solve_seconds": g.solve_seconds,
+    }
+    return rec
+
+
 def run(args: argparse.Namespace) -> int:
     from swimenv.costs import get_cost
     from swimenv.model import BodyParams, make_posture
@@ -99,14 +189,47 @@ def run(args: argparse.Namespace) -> int:
     if args.links < 2:
         raise ValueError(f"--links must be >= 2, got {args.links}")
     cost = get_cost(args.cost).name  # unknown names list the valid ones
-    bound = parse_bound(args.amplitude_bound)
+    nonlinear = args.model == "nonlinear"
+    text = args.amplitude_bound if args.amplitude_bound is not None else ("none" if nonlinear else "10")
+    bound = parse_bound(text)
+    if args.harmonics < 1:
+        raise ValueError(f"--harmonics must be an integer >= 1, got {args.harmonics}")
+    if not nonlinear and (args.harmonics != 1 or args.joint_limit is not None or args.contact_clearance is not None
+                          or args.dynamics != "nonlinear"):
+        raise ValueError("--harmonics, --dynamics, --joint-limit and --contact-clearance need --model nonlinear")
+    if args.max_iter < 1:
+        raise ValueError(f"--max-iter must be >= 1, got {args.max_iter}")
+    starts = tuple(tok.strip() for tok in str(args.starts).split(",") if tok.strip())
     body = BodyParams(n_links=args.links, actuated=args.actuated)
     posture = make_posture(args.posture, body, args.speed)
-    rec = solve_record(posture, cost, bound, args.symmetric)
+    if nonlinear:
+        from swimenv.model.contact import DEFAULT_JOINT_LIMIT, TaskRules
+
+        jl = DEFAULT_JOINT_LIMIT if args.joint_limit is None else args.joint_limit
+        rules = TaskRules(joint_limit=jl, contact_clearance=args.contact_clearance)
+        rec = nonlinear_record(posture, cost, bound, args.symmetric, harmonics=args.harmonics,
+                               dynamics=args.dynamics, rules=rules, starts=starts, max_iter=args.max_iter)
+    else:
+        rec = solve_record(posture, cost, bound, args.symmetric)
+        rec = {"model": "bilinear", "harmonics": 1, **rec,
+               "joint_phasors": [_pairs(np.asarray(rec_theta(rec)))], "kkt_residual": None}
     if args.json:
         print(json.dumps(rec))
         return 0
     unit = get_cost(cost).unit
+    if nonlinear:
+        print(f"least-cost {cost} gait of the {args.dynamics} model, K = {rec['harmonics']}, {args.posture} posture, "
+              f"n = {rec['links']}, target v_x = {rec['speed']:g} m/s, joint limit {rec['joint_limit']:.4g} rad, "
+              f"clearance {1e3 * rec['contact_clearance']:.3g} mm"
+              f"{'' if bound is None else f', ||theta_hat||^2 <= {bound:g}'}{' (symmetric)' if args.symmetric else ''}")
+        print(f"  omega = {rec['omega']:.6g} rad/s (period {rec['period']:.6g} s), mean cost = {rec['mean_cost']:.6g} "
+              f"{unit}")
+        print(f"  amplitude = {rec['amplitude_sq']:.6g} rad^2, peak joint angle {rec['peak_joint_angle']:.4g} rad, "
+              f"min clearance {1e3 * rec['min_clearance']:.4g} mm, mirror symmetric: {rec['mirror_symmetric']}")
+        print(f"  periodic mean v_x: nonlinear {1e3 * rec['v_nonlinear']:.2f} mm/s, bilinear "
+              f"{1e3 * rec['v_bilinear']:.2f} mm/s (same joint angles); KKT residual {rec['kkt_residual']:.2g}")
+        print(f"  solve time {rec['solve_seconds']:.2f} s (best start: {rec['start']})")
+        return 0
     print(f"optimal {cost} gait, {args.posture} posture, n = {rec['links']}, v_x = {rec['speed']:g} m/s, "
           f"||theta_hat||^2 <= {bound if bound is not None else 'inf'}{' (symmetric)' if args.symmetric else ''}")
     print(f"  omega = {rec['omega']:.6g} rad/s (period {rec['period']:.6g} s), mean cost = {rec['mean_cost']:.6g} {unit}")
@@ -115,3 +238,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"  enforced-gait v_x: bilinear {1e3 * rec['v_bilinear']:.2f} mm/s, nonlinear {1e3 * rec['v_nonlinear']:.2f} mm/s")
     print(f"  solve time {1e3 * rec['solve_seconds']:.1f} ms")
     return 0
+
+
+def rec_theta(rec: dict) -> np.ndarray:
+    """Joint phasors phi_hat = B^T theta_hat of a bilinear record's theta_phasor."""
+    th = np.array([complex(a, b) for a, b in rec["theta_phasor"]])
+    return th[:-1] - th[1:]

@@ -49,6 +49,7 @@ __all__ = ["NonlinearGait", "StartResult", "UnreachableTargetError", "solve_nonl
 KKT_TOLERANCE = 1e-4  # relative projected-gradient residual accepted at a returned optimum
 SPEED_RTOL = 1e-3  # the target speed is met to 0.1 %
 DEFAULT_STARTS = ("frequency-scaled", "large-slow", "asymmetric")
+_DEBUG = False
 
 
 class UnreachableTargetError(GaitError):
@@ -264,14 +265,18 @@ class _Programme:
         v, _, _ = self.evaluate(z)
         out = [(v["vx"] - self.target) / abs(self.target)]
         if not self.symmetric:
-            out += [v["vy"] / abs(self.target), v["rho"] / self.omega_scale]
+            out += [v["vy"] / abs(self.target)]
+            if self.prob.nonlinear:  # the bilinear body has no free rotation: alpha is periodic by construction
+                out += [v["rho"] / self.omega_scale]
         return np.array(out)
 
     def deq(self, z):
         _, g, _ = self.evaluate(z)
         rows = [g["vx"] / abs(self.target)]
         if not self.symmetric:
-            rows += [g["vy"] / abs(self.target), g["rho"] / self.omega_scale]
+            rows += [g["vy"] / abs(self.target)]
+            if self.prob.nonlinear:
+                rows += [g["rho"] / self.omega_scale]
         return np.array(rows)
 
     # ------------------------------------------------------------ shape-only constraints
@@ -469,7 +474,7 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
                          harmonics: int = 1, rules: TaskRules | None = None, amplitude_bound: float | None = None,
                          symmetric: bool = False, starts: tuple[str, ...] = DEFAULT_STARTS, points: int | None = None,
                          geometry_points: int | None = None, max_iter: int = 300, ftol: float = 1e-10,
-                         use_cache: bool = True) -> NonlinearGait:
+                         steady_velocity: bool = False, use_cache: bool = True) -> NonlinearGait:
     """The least-cost K-harmonic periodic gait under the task's rules (module docstring).
 
     :param posture: a :class:`~swimenv.model.posture.NominalPosture` (its body, springs and eta).
@@ -481,9 +486,12 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
     :param amplitude_bound: the paper's bound on ||theta_hat||^2 (rad^2), None (default) for none.
     :param symmetric: search only mirror-symmetric gaits (needs a mirror-symmetric posture).
     :param starts: names among ``"frequency-scaled"``, ``"large-slow"``, ``"asymmetric"``, ``"amplitude"``.
-    :param points: collocation points per period (default max(65, 24 K + 1)).
+    :param points: collocation points per period (default 12 K + 13; the cost of the K = 1 power optimum
+        agrees between 25 and 65 points to 1e-13 relative, the collocation converges spectrally).
     :param geometry_points: grid of the shape constraints (default max(128, 32 K)).
     :param max_iter, ftol: SLSQP settings.
+    :param steady_velocity: with ``dynamics="bilinear"``, hold v constant over the period (Theorem 1's
+        model, :class:`~swimenv.gait.periodic.PeriodicProblem`); the optimiser then returns Theorem 1's gait.
     :raises UnreachableTargetError: no start reaches the target speed under the rules.
     :raises GaitError: unactuated joints, or a symmetric search on an asymmetric posture.
     """
@@ -510,15 +518,15 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
         raise GaitError("symmetric=True needs a mirror-symmetric posture (e.g. the U posture)")
     key = (posture.body.cache_key(), posture.eta.tobytes(), float(posture.speed), cost.name, target, dynamics, K,
            rules.joint_limit, rules.clearance_for(posture.body), amplitude_bound, bool(symmetric), tuple(starts),
-           points, geometry_points, max_iter, ftol)
+           points, geometry_points, max_iter, ftol, bool(steady_velocity))
     if use_cache and key in _CACHE:
         return _CACHE[key]
     chain = Chain(posture.body)
     bm = _as_bilinear(posture)
-    M = int(points) if points is not None else max(65, 24 * K + 1)
+    M = int(points) if points is not None else 12 * K + 13
     Mg = int(geometry_points) if geometry_points is not None else max(128, 32 * K)
-    prob1 = PeriodicProblem(chain, posture.eta, cost, harmonics=1, points=max(65, M if K == 1 else 65),
-                            dynamics=dynamics, bilinear=bm)
+    prob1 = PeriodicProblem(chain, posture.eta, cost, harmonics=1, points=M if K == 1 else 25,
+                            dynamics=dynamics, bilinear=bm, steady_velocity=steady_velocity)
     # ---- starts (one harmonic)
     paper = solve_gait(bm, cost, amplitude_bound=10.0)
     ph0 = paper.joint_phasor[None, :]
@@ -546,6 +554,8 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
         try:
             res = minimize(prog.f, z0, jac=prog.df, constraints=cons, method="SLSQP",
                            options={"maxiter": max_iter, "ftol": ftol})
+            if _DEBUG:
+                print(name, res.message, res.nit, res.fun)
             z = res.x
             vals, _, x = prog.evaluate(z)
         except PeriodicSolveError:
@@ -580,7 +590,8 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
     for name, ph, w in cand:
         consider(name, run(prob1, name, ph, w))
     if K > 1 and best is not None:
-        probK = PeriodicProblem(chain, posture.eta, cost, harmonics=K, points=M, dynamics=dynamics, bilinear=bm)
+        probK = PeriodicProblem(chain, posture.eta, cost, harmonics=K, points=M, dynamics=dynamics, bilinear=bm,
+                                steady_velocity=steady_velocity)
         (prog, z, *_, name1), _ = best
         ph1, w1 = prog.prob.split(prog.p_of(z))
         best = None

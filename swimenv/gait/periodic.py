@@ -157,11 +157,15 @@ class PeriodicProblem:
     :param points: M, collocation points per period (odd; even values are rounded up).
     :param dynamics: ``"nonlinear"`` (eq. 1) or ``"bilinear"`` (eq. 3, needs ``bilinear``).
     :param bilinear: the :class:`BilinearModel` for ``dynamics="bilinear"``.
+    :param steady_velocity: hold v constant over the period and impose only the period-mean force
+        balance (the model behind Theorem 1: L_vartheta v_o in eq. (3)'s first row and the mean of its
+        second row, eq. (5)); default False, the full periodic velocity.
     :raises GaitError: for unactuated joints (not supported: their angles would follow the dynamics).
     """
 
     def __init__(self, chain: Chain, eta, cost: str | Cost, *, harmonics: int = 1, points: int = 65,
-                 dynamics: str = "nonlinear", bilinear: BilinearModel | None = None) -> None:
+                 dynamics: str = "nonlinear", bilinear: BilinearModel | None = None,
+                 steady_velocity: bool = False) -> None:
         if dynamics not in DYNAMICS:
             raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
         if dynamics == "bilinear" and bilinear is None:
@@ -184,6 +188,7 @@ class PeriodicProblem:
         self.dynamics = dynamics
         self.bm = bilinear
         self.nonlinear = dynamics == "nonlinear"
+        self.steady = bool(steady_velocity)
         self.tau = 2 * np.pi * np.arange(M) / M
         self.D = spectral_derivative(M)
         self.D2 = self.D @ self.D
@@ -288,7 +293,19 @@ class PeriodicProblem:
         f = fv + self.mass * omega * (self.D @ w)
         if self.nonlinear:
             f = f + self.mass * x[:M, None] * (w @ _J2.T)
+        if self.steady:  # v constant: the mean force balance and w_m - w_{m-1} = 0
+            f = np.concatenate([f.mean(axis=0, keepdims=True), self.mass * omega * np.diff(w, axis=0)], axis=0)
         return np.concatenate([tau.sum(axis=1) / self._mscale, f[:, 0] / self._fscale, f[:, 1] / self._fscale])
+
+    def _steady_rows(self, J: np.ndarray) -> np.ndarray:
+        """Replace each force block's M rows by their mean (the first row); the others are set by the caller."""
+        M = self.M
+        J = J.copy()
+        for c in range(2):
+            blk = J[(1 + c) * M:(2 + c) * M]
+            J[(1 + c) * M] = blk.mean(axis=0)
+            J[(1 + c) * M + 1:(2 + c) * M] = 0.0
+        return J
 
     def jacobian_x(self, sh: HarmonicShape, omega: float, x: np.ndarray) -> np.ndarray:
         """dF/dx (3M, 3M), from complex-step local Jacobians along the unknowns' directions."""
@@ -329,7 +346,15 @@ class PeriodicProblem:
                 for j in range(2):
                     if _J2[c, j] != 0.0:
                         J[1 + c, :, 1 + j, :] += sc * _J2[c, j] * np.diag(r)
-        return J.reshape(3 * M, 3 * M)
+        J = J.reshape(3 * M, 3 * M)
+        if self.steady:
+            J = self._steady_rows(J)
+            Dm = np.zeros((M - 1, M))
+            Dm[np.arange(M - 1), np.arange(1, M)] = 1.0
+            Dm[np.arange(M - 1), np.arange(M - 1)] = -1.0
+            for c in range(2):
+                J[(1 + c) * M + 1:(2 + c) * M, (1 + c) * M:(2 + c) * M] = sc * omega * Dm
+        return J
 
     def initial_guess(self, v0) -> np.ndarray:
         M = self.M
@@ -489,6 +514,10 @@ class PeriodicProblem:
         wv = np.stack([x[M:2 * M], x[2 * M:]], axis=1)
         F_p[M:2 * M, -1] += self.mass * (self.D @ wv[:, 0]) / self._fscale
         F_p[2 * M:, -1] += self.mass * (self.D @ wv[:, 1]) / self._fscale
+        if self.steady:
+            F_p = self._steady_rows(F_p)
+            for c in range(2):
+                F_p[(1 + c) * M + 1:(2 + c) * M, -1] = self.mass * np.diff(wv[:, c]) / self._fscale
         lam = sla.lu_solve(lu, Phi_x.T, trans=1, check_finite=False)  # F_x^T lam = Phi_x^T
         grad = Phi_p - lam.T @ F_p
         return values, {nm: grad[i] for i, nm in enumerate(names)}
