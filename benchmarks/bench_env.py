@@ -1,16 +1,19 @@
-"""Environment throughput: env-steps/s of the single env and the native vector env (N = 1, 16,
-256, 1024) on one core, beside Gymnasium's MuJoCo Swimmer-v5 measured in the same run (if
-``import mujoco`` works: ``pip install -e ".[bench]"``), with the ratio, and as simulated seconds
-per wall-clock second. Also: the theta_ddot solve, dense O(n^3) vs the O(n) banded one
-(``swimenv.model.fast``), per body at n = 18 and n = 100. Prints tables; not a test.
+"""Environment throughput of both backends (``backend="numba"``, the compiled control step, and
+``"numpy"``, the reference) beside Gymnasium's MuJoCo Swimmer-v5 measured in the same run (if
+``import mujoco`` works: ``pip install -e ".[bench]"``), as env-steps/s and the ratio to
+Swimmer-v5; PPO training throughput (SB3 PPO with the ``baselines/ppo.yml`` hyperparameters, one
+torch thread) for the torque and servo agents with both backends; the compile time of the numba
+kernels in a fresh process (cold cache, then warm); and the theta_ddot solve, dense O(n^3) vs the
+O(n) banded one (``swimenv.model.fast``). Prints tables; not a test.
 
-    python benchmarks/bench_env.py [--seconds 1.0] [--json out.json]
+    python benchmarks/bench_env.py [--seconds 1.0] [--ppo-steps 50000] [--quick] [--json out.json]
 
 Each of our env steps is one control period of the 18-link body (1 ms and one 1 ms RK4 step in
 torque mode, 5 ms and twenty 0.25 ms RK4 steps in servo mode: the env defaults); a Swimmer-v5
 step is 40 ms of a 3-link body.
-Actions are zero (the body coasts; no resets during the timing), so the numbers are the cost of the
-physics plus the env bookkeeping, not of a policy.
+Actions are zero (the body coasts; no resets during the timing), so the env numbers are the cost of
+the physics plus the env bookkeeping, not of a policy. PPO training counts env steps per wall
+second of ``model.learn`` (rollouts, policy inference and updates; no evaluation callback).
 """
 
 from __future__ import annotations
@@ -54,7 +57,7 @@ def time_loop(step, min_time: float) -> tuple[float, int]:
 
 
 def bench_single(env_id, seconds, **kw) -> dict:
-    env = gym.make(env_id, episode_seconds=1e6, **kw)
+    env = gym.make(env_id, episode_seconds=1e4, **kw)
     env.reset(seed=0)
     a = np.zeros(env.action_space.shape, dtype=np.float32)
     per, _ = time_loop(lambda: env.step(a), seconds)
@@ -63,7 +66,7 @@ def bench_single(env_id, seconds, **kw) -> dict:
 
 
 def bench_vector(env_id, N, seconds, **kw) -> dict:
-    envs = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", episode_seconds=1e6, **kw)
+    envs = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", episode_seconds=1e4, **kw)
     envs.reset(seed=0)
     a = np.zeros(envs.action_space.shape, dtype=np.float32)
     per, _ = time_loop(lambda: envs.step(a), seconds)
@@ -109,32 +112,118 @@ def bench_solve(seconds) -> list[dict]:
     return rows
 
 
+def bench_ppo(mode: str, backend: str, steps: int, env_id: str) -> dict:
+    """SB3 PPO training env-steps/s with the baselines' hyperparameters for ``mode``."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from swimenv.rl.config import load_hyperparams
+    from swimenv.rl.vec_adapter import make_sb3_vec_env
+
+    torch.set_num_threads(1)
+    hp = load_hyperparams(env_id, mode)
+    env_kwargs = dict(hp.env_kwargs, backend=backend)
+    venv = make_sb3_vec_env(env_id, num_envs=hp.n_envs, seed=0, **env_kwargs)
+    if hp.normalize:
+        venv = VecNormalize(venv, **hp.normalize_kwargs)
+    model = PPO(hp.policy, venv, seed=0, verbose=0, device="cpu", policy_kwargs=hp.resolved_policy_kwargs(),
+                **hp.resolved_algo_kwargs())
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    el = time.perf_counter() - t0
+    return {"mode": mode, "backend": backend, "timesteps": int(model.num_timesteps), "seconds": el,
+            "steps_per_s": model.num_timesteps / el, "n_envs": hp.n_envs}
+
+
+_COMPILE_SNIPPET = """
+import time
+t0 = time.perf_counter()
+import numpy as np, gymnasium as gym, swimenv
+t1 = time.perf_counter()
+env = gym.make("swimenv/Jellyfish-v0")
+env.reset(seed=0)
+env.step(np.zeros(env.action_space.shape))
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def bench_compile() -> dict:
+    """First env creation (gym.make + reset + one step) in a fresh process, numba cache cold and warm.
+
+    The cold run points NUMBA_CACHE_DIR at an empty directory (the repository's ``__pycache__`` is
+    left alone); the warm run reuses it.
+    """
+    import subprocess
+    import sys
+    import tempfile
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+        for label in ("cold", "warm"):
+            res = subprocess.run([sys.executable, "-c", _COMPILE_SNIPPET], env=env, capture_output=True, text=True,
+                                 check=True)
+            imp, first = (float(x) for x in res.stdout.split())
+            out[label] = {"import_s": imp, "first_env_s": first}
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=1.0, help="timing loop length per entry")
     p.add_argument("--env", default="swimenv/Jellyfish-v0")
+    p.add_argument("--ppo-steps", type=int, default=50_000, help="PPO training budget per run (0: skip)")
+    p.add_argument("--quick", action="store_true", help="0.3 s timing loops, 10k PPO steps")
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
+    if a.quick:
+        a.seconds, a.ppo_steps = min(a.seconds, 0.3), min(a.ppo_steps, 10_000)
     kw = _env_kwargs()
-    res: dict = {"env": a.env, "rows": []}
+    res: dict = {"env": a.env, "rows": [], "ppo": []}
+    print(f"# env throughput, one core (OPENBLAS_NUM_THREADS=1), {a.env}, zero actions\n", flush=True)
     mj = bench_mujoco(a.seconds)
     res["mujoco_swimmer_v5"] = mj
     ref = mj["steps_per_s"] if mj else None
-    print(f"# env throughput, one core (OPENBLAS_NUM_THREADS=1), {a.env}\n")
-    print("| env | mode | N | env-steps/s | ratio to Swimmer-v5 | simulated s / wall s |")
-    print("|-----|------|---|-------------|---------------------|----------------------|")
+    cases = [("torque", "single", 1), ("torque", "vector", 16), ("torque", "vector", 256), ("servo", "single", 1),
+             ("servo", "vector", 256)]
+    for mode, kind, N in cases:
+        for backend in ("numba", "numpy"):
+            if kind == "single":
+                r = bench_single(a.env, a.seconds, action_mode=mode, backend=backend, **kw)
+            else:
+                r = bench_vector(a.env, N, a.seconds, action_mode=mode, backend=backend, **kw)
+            res["rows"].append({"kind": kind, "mode": mode, "N": N, "backend": backend, **r})
+    print("| env | mode | N | numba env-steps/s | vs Swimmer-v5 | numpy env-steps/s | vs Swimmer-v5 | numba / numpy |")
+    print("|---|---|---|---|---|---|---|---|")
     if mj:
-        print(f"| MuJoCo Swimmer-v5 (3 links, dt {mj['dt'] * 1e3:.0f} ms) | - | 1 | {mj['steps_per_s']:,.0f} | 1.00 | "
-              f"{mj['sim_s_per_s']:,.0f} |")
-    for mode in ("torque", "servo"):
-        rows = [("single", 1, bench_single(a.env, a.seconds, action_mode=mode, **kw))]
-        for N in (1, 16, 256, 1024):
-            rows.append(("vector", N, bench_vector(a.env, N, a.seconds, action_mode=mode, **kw)))
-        for kind, N, r in rows:
-            ratio = f"{r['steps_per_s'] / ref:.2f}" if ref else "n/a"
-            print(f"| swimenv {kind} | {mode} | {N} | {r['steps_per_s']:,.0f} | {ratio} | {r['sim_s_per_s']:.2f} |",
-                  flush=True)
-            res["rows"].append({"kind": kind, "mode": mode, "N": N, **r})
+        print(f"| MuJoCo Swimmer-v5 (3 links, {mj['dt'] * 1e3:.0f} ms steps) | - | 1 | {mj['steps_per_s']:,.0f} | 1.00 | "
+              f"| | |")
+    rows = res["rows"]
+    for k in range(0, len(rows), 2):
+        rc, rn = rows[k], rows[k + 1]
+
+        def ratio(r):
+            return f"{r['steps_per_s'] / ref:.2f}" if ref else "n/a"
+
+        print(f"| swimenv {rc['kind']} | {rc['mode']} | {rc['N']} | {rc['steps_per_s']:,.0f} | {ratio(rc)} | "
+              f"{rn['steps_per_s']:,.0f} | {ratio(rn)} | {rc['steps_per_s'] / rn['steps_per_s']:.1f} |", flush=True)
+    if a.ppo_steps > 0:
+        print(f"\n# PPO training (SB3, baselines/ppo.yml, torch 1 thread, {a.ppo_steps:,} steps), env-steps/s\n")
+        print("| agent | n_envs | numba | numpy | numba / numpy |")
+        print("|---|---|---|---|---|")
+        for mode in ("torque", "servo"):
+            pair = [bench_ppo(mode, b, a.ppo_steps, a.env) for b in ("numba", "numpy")]
+            res["ppo"] += pair
+            print(f"| {mode} | {pair[0]['n_envs']} | {pair[0]['steps_per_s']:,.0f} | {pair[1]['steps_per_s']:,.0f} | "
+                  f"{pair[0]['steps_per_s'] / pair[1]['steps_per_s']:.2f} |", flush=True)
+    print("\n# numba compile time: first gym.make + reset + step in a fresh process (after the imports)\n")
+    res["compile"] = cp = bench_compile()
+    print("| numba cache | imports (s) | first env (s) |")
+    print("|---|---|---|")
+    for label in ("cold", "warm"):
+        print(f"| {label} | {cp[label]['import_s']:.2f} | {cp[label]['first_env_s']:.2f} |")
     print("\n# theta_ddot solve per body (accelerations incl. fluid and Coriolis terms), microseconds\n")
     print("| n | N | dense O(n^3) | banded O(n) | speed-up |")
     print("|---|---|--------------|-------------|----------|")

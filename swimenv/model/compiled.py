@@ -84,12 +84,20 @@ def pack_chain(chain, eta) -> np.ndarray:
 def pack_bilinear(bm):
     """The coefficients of a :class:`~swimenv.model.bilinear.BilinearModel` for the kernels.
 
-    Returns ``(mats, C1, C2, E0, C0)``: mats = stack(J^-1, D, Lam_1, Lam_2, J) (5, n, n), C1
-    (2, 2, n), C2 (2, 2, n, n), E0 (n, 2), C0 (2, 2), all C-contiguous float64.
+    Returns ``(mats, C1, C2, E0, C0)``: mats = the transposes of (J^-1, D, Lam_1, Lam_2, J)
+    stacked (5, n, n) (so that a mat-vec runs over contiguous columns), C1 (2, 2, n), C2 (2, 2, n, n)
+    or, when it is diagonal in its last two axes (each link's drag depends on its own angle),
+    its diagonal as (2, 2, n, 1); E0 (n, 2), C0 (2, 2); fresh C-contiguous float64 arrays.
     """
-    mats = np.ascontiguousarray(np.stack([bm._Jinv, bm.D, bm.Lam[0], bm.Lam[1], bm.J]))
-    return (mats, np.ascontiguousarray(bm.C1), np.ascontiguousarray(bm.C2), np.ascontiguousarray(bm.E0),
-            np.ascontiguousarray(bm.C0))
+    mats = np.array(np.stack([bm._Jinv.T, bm.D.T, bm.Lam[0].T, bm.Lam[1].T, bm.J.T]), dtype=float, order="C")
+    n = bm.C2.shape[-1]
+    diag = np.einsum("pqkk->pqk", bm.C2)
+    if np.array_equal(bm.C2, np.einsum("pqk,km->pqkm", diag, np.eye(n))):
+        C2 = np.array(diag[..., None], dtype=float, order="C")
+    else:
+        C2 = np.array(bm.C2, dtype=float, order="C")
+    return (mats, np.array(bm.C1, dtype=float, order="C"), C2, np.array(bm.E0, dtype=float, order="C"),
+            np.array(bm.C0, dtype=float, order="C"))
 
 
 # ----------------------------------------------------------------------------- structured products
@@ -250,30 +258,46 @@ def _solve_mass(vec, s, c, rhs, out, band, lam, n):
         z1 = l_[k + 1] * rhs[k + 1] * ij[k + 1]
         lam[j] = s[k] * z0 + s[k + 1] * z1
         lam[j + 1] = c[k] * z0 + c[k + 1] * z1
-    # Cholesky in band storage: L[j, j - d] = band[j, d]
+    # Cholesky in band storage, L[j, j - d] = band[j, d], with the pivots kept as reciprocals
+    # (band[j, 0] = 1 / L[j, j]); rows above the matrix are treated as zero
     for j in range(m):
-        for d in range(3, 0, -1):
-            k = j - d
-            if k < 0:
-                continue
-            acc = band[j, d]
-            for p in range(max(0, j - 3), k):
-                acc -= band[j, j - p] * band[k, k - p]
-            band[j, d] = acc / band[k, 0]
-        acc = band[j, 0]
-        for p in range(max(0, j - 3), j):
-            acc -= band[j, j - p] * band[j, j - p]
-        band[j, 0] = math.sqrt(acc)
+        l3 = band[j, 3] * band[j - 3, 0] if j >= 3 else 0.0
+        l2 = 0.0
+        if j >= 2:
+            l2 = band[j, 2]
+            if j >= 3:
+                l2 -= l3 * band[j - 2, 1]
+            l2 *= band[j - 2, 0]
+        l1 = 0.0
+        if j >= 1:
+            l1 = band[j, 1]
+            if j >= 3:
+                l1 -= l3 * band[j - 1, 2]
+            if j >= 2:
+                l1 -= l2 * band[j - 1, 1]
+            l1 *= band[j - 1, 0]
+        band[j, 3] = l3
+        band[j, 2] = l2
+        band[j, 1] = l1
+        band[j, 0] = 1.0 / math.sqrt(band[j, 0] - l3 * l3 - l2 * l2 - l1 * l1)
     for j in range(m):  # L x = b
         acc = lam[j]
-        for p in range(max(0, j - 3), j):
-            acc -= band[j, j - p] * lam[p]
-        lam[j] = acc / band[j, 0]
+        if j >= 1:
+            acc -= band[j, 1] * lam[j - 1]
+        if j >= 2:
+            acc -= band[j, 2] * lam[j - 2]
+        if j >= 3:
+            acc -= band[j, 3] * lam[j - 3]
+        lam[j] = acc * band[j, 0]
     for j in range(m - 1, -1, -1):  # L^T x = b
         acc = lam[j]
-        for p in range(j + 1, min(m, j + 4)):
-            acc -= band[p, p - j] * lam[p]
-        lam[j] = acc / band[j, 0]
+        if j + 1 < m:
+            acc -= band[j + 1, 1] * lam[j + 1]
+        if j + 2 < m:
+            acc -= band[j + 2, 2] * lam[j + 2]
+        if j + 3 < m:
+            acc -= band[j + 3, 3] * lam[j + 3]
+        lam[j] = acc * band[j, 0]
     # theta_ddot = z - J^-1 U lam, (A lam)_i = lam_{i-1} + lam_i
     for i in range(n):
         als = 0.0
@@ -300,6 +324,10 @@ def _joint_torque(u, act, rhs, n):
 def _cpq(C0, C1, C2, vt, p, q, n):
     """Entry (p, q) of C_vt = C0 + C1 . vt + vt^T C2 vt (eq. 3)."""
     acc = C0[p, q]
+    if C2.shape[3] == 1:  # C2 diagonal in (k, m), stored as C2[p, q, k, 0] (pack_bilinear)
+        for k in range(n):
+            acc += (C1[p, q, k] + C2[p, q, k, 0] * vt[k]) * vt[k]
+        return acc
     for k in range(n):
         row = 0.0
         for m in range(n):
@@ -330,18 +358,22 @@ def _deriv(dyn, vec, mats, C1, C2, E0, C0, mass, act, y, u, dy, wk, band, lam, n
         lv0, lv1 = wk[0], wk[1]
         for i in range(n):
             vt[i] = th[i] - eta[i]
-        Jinv, D, Lam0, Lam1 = mats[0], mats[1], mats[2], mats[3]
+        # mats holds the transposes (pack_bilinear): column k of a matrix is the row mats[., k]
+        JinvT, DT, Lam0T, Lam1T = mats[0], mats[1], mats[2], mats[3]
+        ddv = wk[2]
         for i in range(n):
-            a0 = 0.0
-            a1 = 0.0
-            dd = 0.0
-            for k in range(n):
-                a0 += Lam0[i, k] * vt[k]
-                a1 += Lam1[i, k] * vt[k]
-                dd += D[i, k] * dth[k]
-            lv0[i] = a0
-            lv1[i] = a1
-            rhs[i] = -dd - (a0 * vx + a1 * vy)
+            lv0[i] = 0.0
+            lv1[i] = 0.0
+            ddv[i] = 0.0
+        for k in range(n):
+            xk = vt[k]
+            dk = dth[k]
+            for i in range(n):
+                lv0[i] += Lam0T[k, i] * xk
+                lv1[i] += Lam1T[k, i] * xk
+                ddv[i] += DT[k, i] * dk
+        for i in range(n):
+            rhs[i] = -ddv[i] - (lv0[i] * vx + lv1[i] * vy)
         prev = 0.0
         for k in range(n - 1):
             t = kj[k] * (vt[k] - vt[k + 1])
@@ -350,10 +382,11 @@ def _deriv(dyn, vec, mats, C1, C2, E0, C0, mass, act, y, u, dy, wk, band, lam, n
         rhs[n - 1] += prev
         _joint_torque(u, act, rhs, n)
         for i in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += Jinv[i, k] * rhs[k]
-            dy[n + i] = acc
+            dy[n + i] = 0.0
+        for k in range(n):
+            rk = rhs[k]
+            for i in range(n):
+                dy[n + i] += JinvT[k, i] * rk
         e0 = 0.0
         e1 = 0.0
         for i in range(n):
@@ -618,13 +651,14 @@ def inverse_dynamics_bilinear(vt, dvt, ddvt, v, mats, kj, pinv):
     l_ = pinv.shape[0]
     u = np.empty((N, l_))
     tau = np.empty(n)
-    D, Lam0, Lam1, J = mats[1], mats[2], mats[3], mats[4]
+    DT, Lam0T, Lam1T, JT = mats[1], mats[2], mats[3], mats[4]
     for b in range(N):
         for i in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += J[i, k] * ddvt[b, k] + D[i, k] * dvt[b, k] + (Lam0[i, k] * v[b, 0] + Lam1[i, k] * v[b, 1]) * vt[b, k]
-            tau[i] = acc
+            tau[i] = 0.0
+        for k in range(n):
+            a_, d_, l0, l1 = ddvt[b, k], dvt[b, k], vt[b, k] * v[b, 0], vt[b, k] * v[b, 1]
+            for i in range(n):
+                tau[i] += JT[k, i] * a_ + DT[k, i] * d_ + (Lam0T[k, i] * l0 + Lam1T[k, i] * l1)
         prev = 0.0
         for k in range(n - 1):
             t = kj[k] * (vt[b, k] - vt[b, k + 1])
