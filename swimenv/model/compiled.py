@@ -222,96 +222,6 @@ def _applied_nl(vec, th, dth, vx, vy, s, c, rhs, wk, n):
 
 
 @njit(**_JIT)
-def _solve_mass(vec, s, c, rhs, out, band, lam, n):
-    """theta_ddot = J_theta^-1 rhs by Woodbury (swimenv.model.fast): banded Cholesky, half-bandwidth 3.
-
-    ``band`` is (2(n-1), 4) scratch for the lower band (band[j, d] = A[j, j - d]), ``lam``
-    (2(n-1),) scratch for the right-hand side and the solution.
-    """
-    m = 2 * (n - 1)
-    w, ij, l_ = vec[_W], vec[_INVJ], vec[_L]
-    td, to = vec[_TDIAG], vec[_TOFF]
-    for k in range(n - 1):
-        ws0 = w[k] * s[k] * s[k]
-        wc0 = w[k] * c[k] * c[k]
-        wsc0 = w[k] * s[k] * c[k]
-        ws1 = w[k + 1] * s[k + 1] * s[k + 1]
-        wc1 = w[k + 1] * c[k + 1] * c[k + 1]
-        wsc1 = w[k + 1] * s[k + 1] * c[k + 1]
-        j = 2 * k
-        band[j, 0] = td[k] + ws0 + ws1
-        band[j + 1, 0] = td[k] + wc0 + wc1
-        band[j + 1, 1] = wsc0 + wsc1
-        band[j, 3] = 0.0
-        if k > 0:  # coupling to joint k-1 through link k: T[k-1, k] I + w_k g_k g_k^T
-            band[j, 1] = wsc0
-            band[j, 2] = to[k - 1] + ws0
-            band[j + 1, 2] = to[k - 1] + wc0
-            band[j + 1, 3] = wsc0
-        else:
-            band[j, 1] = 0.0
-            band[j, 2] = 0.0
-            band[j + 1, 2] = 0.0
-            band[j + 1, 3] = 0.0
-        # right-hand side U^T J^-1 rhs
-        z0 = l_[k] * rhs[k] * ij[k]
-        z1 = l_[k + 1] * rhs[k + 1] * ij[k + 1]
-        lam[j] = s[k] * z0 + s[k + 1] * z1
-        lam[j + 1] = c[k] * z0 + c[k + 1] * z1
-    # Cholesky in band storage, L[j, j - d] = band[j, d], with the pivots kept as reciprocals
-    # (band[j, 0] = 1 / L[j, j]); rows above the matrix are treated as zero
-    for j in range(m):
-        l3 = band[j, 3] * band[j - 3, 0] if j >= 3 else 0.0
-        l2 = 0.0
-        if j >= 2:
-            l2 = band[j, 2]
-            if j >= 3:
-                l2 -= l3 * band[j - 2, 1]
-            l2 *= band[j - 2, 0]
-        l1 = 0.0
-        if j >= 1:
-            l1 = band[j, 1]
-            if j >= 3:
-                l1 -= l3 * band[j - 1, 2]
-            if j >= 2:
-                l1 -= l2 * band[j - 1, 1]
-            l1 *= band[j - 1, 0]
-        band[j, 3] = l3
-        band[j, 2] = l2
-        band[j, 1] = l1
-        band[j, 0] = 1.0 / math.sqrt(band[j, 0] - l3 * l3 - l2 * l2 - l1 * l1)
-    for j in range(m):  # L x = b
-        acc = lam[j]
-        if j >= 1:
-            acc -= band[j, 1] * lam[j - 1]
-        if j >= 2:
-            acc -= band[j, 2] * lam[j - 2]
-        if j >= 3:
-            acc -= band[j, 3] * lam[j - 3]
-        lam[j] = acc * band[j, 0]
-    for j in range(m - 1, -1, -1):  # L^T x = b
-        acc = lam[j]
-        if j + 1 < m:
-            acc -= band[j + 1, 1] * lam[j + 1]
-        if j + 2 < m:
-            acc -= band[j + 2, 2] * lam[j + 2]
-        if j + 3 < m:
-            acc -= band[j + 3, 3] * lam[j + 3]
-        lam[j] = acc * band[j, 0]
-    # theta_ddot = z - J^-1 U lam, (A lam)_i = lam_{i-1} + lam_i
-    for i in range(n):
-        als = 0.0
-        alc = 0.0
-        if i > 0:
-            als += lam[2 * (i - 1)]
-            alc += lam[2 * (i - 1) + 1]
-        if i < n - 1:
-            als += lam[2 * i]
-            alc += lam[2 * i + 1]
-        out[i] = rhs[i] * ij[i] - l_[i] * (s[i] * als + c[i] * alc) * ij[i]
-
-
-@njit(**_JIT)
 def _joint_torque(u, act, rhs, n):
     """rhs += B_a u ((B x)_i = x_i - x_{i-1} over the actuated joints)."""
     for a in range(act.shape[0]):
@@ -337,69 +247,315 @@ def _cpq(C0, C1, C2, vt, p, q, n):
 
 
 @njit(**_JIT)
-def _deriv(dyn, vec, mats, C1, C2, E0, C0, mass, act, y, u, dy, wk, band, lam, n):
-    """dy = f(y, u): the state derivative [theta_dot, theta_ddot, v, v_dot] of eq. (1) (dyn 0) or
-    eq. (3) (dyn 1) for one body."""
+def _deriv_bl(vec, mats, C1, C2, E0, C0, mass, act, y, u, dy, wk, n):
+    """dy = f(y, u) of eq. (3) for one body:
+    J vt_ddot = -D vt_dot - K vt - L_vt v + B u,  m v_dot = -(E_vt^T vt_dot + C_vt v)."""
     th = y[0:n]
     dth = y[n:2 * n]
     vx = y[2 * n + 2]
     vy = y[2 * n + 3]
-    s, c, rhs = wk[10], wk[11], wk[12]
-    if dyn == 0:
-        sfx, sfy = _applied_nl(vec, th, dth, vx, vy, s, c, rhs, wk, n)
-        _joint_torque(u, act, rhs, n)
-        _solve_mass(vec, s, c, rhs, dy[n:2 * n], band, lam, n)
-        dvx = -sfx / mass
-        dvy = -sfy / mass
-    else:
-        # eq. (3): J vt_ddot = -D vt_dot - K vt - L_vt v + B u;  m v_dot = -(E_vt^T vt_dot + C_vt v)
-        eta, kj = vec[_ETA], vec[_KJ]
-        vt = s
-        lv0, lv1 = wk[0], wk[1]
+    vt, rhs, lv0, lv1, ddv = wk[0], wk[1], wk[2], wk[3], wk[4]
+    eta, kj = vec[_ETA], vec[_KJ]
+    for i in range(n):
+        vt[i] = th[i] - eta[i]
+    # mats holds the transposes (pack_bilinear): column k of a matrix is the row mats[., k]
+    JinvT, DT, Lam0T, Lam1T = mats[0], mats[1], mats[2], mats[3]
+    for i in range(n):
+        lv0[i] = 0.0
+        lv1[i] = 0.0
+        ddv[i] = 0.0
+    for k in range(n):
+        xk = vt[k]
+        dk = dth[k]
         for i in range(n):
-            vt[i] = th[i] - eta[i]
-        # mats holds the transposes (pack_bilinear): column k of a matrix is the row mats[., k]
-        JinvT, DT, Lam0T, Lam1T = mats[0], mats[1], mats[2], mats[3]
-        ddv = wk[2]
+            lv0[i] += Lam0T[k, i] * xk
+            lv1[i] += Lam1T[k, i] * xk
+            ddv[i] += DT[k, i] * dk
+    for i in range(n):
+        rhs[i] = -ddv[i] - (lv0[i] * vx + lv1[i] * vy)
+    prev = 0.0
+    for k in range(n - 1):
+        t = kj[k] * (vt[k] - vt[k + 1])
+        rhs[k] -= t - prev
+        prev = t
+    rhs[n - 1] += prev
+    _joint_torque(u, act, rhs, n)
+    for i in range(n):
+        dy[n + i] = 0.0
+    for k in range(n):
+        rk = rhs[k]
         for i in range(n):
-            lv0[i] = 0.0
-            lv1[i] = 0.0
-            ddv[i] = 0.0
-        for k in range(n):
-            xk = vt[k]
-            dk = dth[k]
-            for i in range(n):
-                lv0[i] += Lam0T[k, i] * xk
-                lv1[i] += Lam1T[k, i] * xk
-                ddv[i] += DT[k, i] * dk
-        for i in range(n):
-            rhs[i] = -ddv[i] - (lv0[i] * vx + lv1[i] * vy)
-        prev = 0.0
-        for k in range(n - 1):
-            t = kj[k] * (vt[k] - vt[k + 1])
-            rhs[k] -= t - prev
-            prev = t
-        rhs[n - 1] += prev
-        _joint_torque(u, act, rhs, n)
-        for i in range(n):
-            dy[n + i] = 0.0
-        for k in range(n):
-            rk = rhs[k]
-            for i in range(n):
-                dy[n + i] += JinvT[k, i] * rk
-        e0 = 0.0
-        e1 = 0.0
-        for i in range(n):
-            e0 += (E0[i, 0] + lv0[i]) * dth[i]
-            e1 += (E0[i, 1] + lv1[i]) * dth[i]
-        dvx = -(e0 + _cpq(C0, C1, C2, vt, 0, 0, n) * vx + _cpq(C0, C1, C2, vt, 0, 1, n) * vy) / mass
-        dvy = -(e1 + _cpq(C0, C1, C2, vt, 1, 0, n) * vx + _cpq(C0, C1, C2, vt, 1, 1, n) * vy) / mass
+            dy[n + i] += JinvT[k, i] * rk
+    e0 = 0.0
+    e1 = 0.0
+    for i in range(n):
+        e0 += (E0[i, 0] + lv0[i]) * dth[i]
+        e1 += (E0[i, 1] + lv1[i]) * dth[i]
     for i in range(n):
         dy[i] = dth[i]
     dy[2 * n] = vx
     dy[2 * n + 1] = vy
-    dy[2 * n + 2] = dvx
-    dy[2 * n + 3] = dvy
+    dy[2 * n + 2] = -(e0 + _cpq(C0, C1, C2, vt, 0, 0, n) * vx + _cpq(C0, C1, C2, vt, 0, 1, n) * vy) / mass
+    dy[2 * n + 3] = -(e1 + _cpq(C0, C1, C2, vt, 1, 0, n) * vx + _cpq(C0, C1, C2, vt, 1, 1, n) * vy) / mass
+
+
+# ----------------------------------------------------------------------------- eq. (1) for a block of bodies
+# The nonlinear derivative's O(n) recurrences (the tridiagonal solves, the banded Cholesky) are
+# serial chains; one body leaves the core waiting on their latency. BLK bodies go through them
+# together (arrays (n, BLK), the body index innermost), so the chains run side by side in SIMD lanes.
+BLK = 8
+
+
+@njit(**_JIT)
+def _tri_solve2_b(vec, r1, r2, nj):
+    tc = vec[_TC]
+    ti = vec[_TINVD]
+    for k in range(1, nj):
+        t = tc[k - 1]
+        for b in range(BLK):
+            r1[k, b] -= t * r1[k - 1, b]
+            r2[k, b] -= t * r2[k - 1, b]
+    t = ti[nj - 1]
+    for b in range(BLK):
+        r1[nj - 1, b] *= t
+        r2[nj - 1, b] *= t
+    for k in range(nj - 2, -1, -1):
+        t = ti[k]
+        t2 = tc[k]
+        for b in range(BLK):
+            r1[k, b] = r1[k, b] * t - t2 * r1[k + 1, b]
+            r2[k, b] = r2[k, b] * t - t2 * r2[k + 1, b]
+
+
+@njit(**_JIT)
+def _AtL2_b(vec, x1, x2, r1, r2, n):
+    l_ = vec[_L]
+    for k in range(n - 1):
+        la, lb = l_[k], l_[k + 1]
+        for b in range(BLK):
+            r1[k, b] = la * x1[k, b] + lb * x1[k + 1, b]
+            r2[k, b] = la * x2[k, b] + lb * x2[k + 1, b]
+
+
+@njit(**_JIT)
+def _LA2_b(vec, q1, q2, o1, o2, n):
+    l_ = vec[_L]
+    for b in range(BLK):
+        o1[0, b] = l_[0] * q1[0, b]
+        o2[0, b] = l_[0] * q2[0, b]
+    for i in range(1, n - 1):
+        li = l_[i]
+        for b in range(BLK):
+            o1[i, b] = li * (q1[i - 1, b] + q1[i, b])
+            o2[i, b] = li * (q2[i - 1, b] + q2[i, b])
+    for b in range(BLK):
+        o1[n - 1, b] = l_[n - 1] * q1[n - 2, b]
+        o2[n - 1, b] = l_[n - 1] * q2[n - 2, b]
+
+
+@njit(**_JIT)
+def _F2_b(vec, x1, x2, o1, o2, r1, r2, n):
+    """o = F x for two blocks of vectors (see _F2)."""
+    _AtL2_b(vec, x1, x2, r1, r2, n)
+    _tri_solve2_b(vec, r1, r2, n - 1)
+    im = vec[_INVM]
+    for b in range(BLK):
+        o1[0, b] = r1[0, b] * im[0]
+        o2[0, b] = r2[0, b] * im[0]
+    for i in range(1, n - 1):
+        mi = im[i]
+        for b in range(BLK):
+            o1[i, b] = (r1[i, b] - r1[i - 1, b]) * mi
+            o2[i, b] = (r2[i, b] - r2[i - 1, b]) * mi
+    for b in range(BLK):
+        o1[n - 1, b] = -r1[n - 2, b] * im[n - 1]
+        o2[n - 1, b] = -r2[n - 2, b] * im[n - 1]
+
+
+@njit(**_JIT)
+def _FT2_b(vec, x1, x2, o1, o2, r1, r2, n):
+    """o = F^T x for two blocks of vectors."""
+    im = vec[_INVM]
+    for k in range(n - 1):
+        ma, mb = im[k], im[k + 1]
+        for b in range(BLK):
+            r1[k, b] = x1[k, b] * ma - x1[k + 1, b] * mb
+            r2[k, b] = x2[k, b] * ma - x2[k + 1, b] * mb
+    _tri_solve2_b(vec, r1, r2, n - 1)
+    _LA2_b(vec, r1, r2, o1, o2, n)
+
+
+@njit(**_JIT)
+def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
+    """DY = f(Y, U) of eq. (1) for BLK bodies (rows of Y (BLK, 2n+4), U (BLK, l)).
+
+    J_theta theta_ddot + G_theta theta_dot^2 + d + k + R^T Gamma (R theta_dot + N v) = B u and
+    m v_dot + N^T Gamma (...) = 0, with F and H applied as O(n) solves and theta_ddot by Woodbury
+    (swimenv.model.fast): a banded SPD system of half-bandwidth 3, Cholesky with reciprocal pivots.
+    Scratch: W (16, n, BLK), band (2(n-1), 4, BLK), lam (2(n-1), BLK), v3 (5, BLK).
+    """
+    th, dth, s, c, a1, a2, f1, f2 = W[0], W[1], W[2], W[3], W[4], W[5], W[6], W[7]
+    r1, r2, fx, fy, g1, g2, rhs, dd = W[8], W[9], W[10], W[11], W[12], W[13], W[14], W[15]
+    vx, vy, sfx, sfy, pv = v3[0], v3[1], v3[2], v3[3], v3[4]
+    for b in range(BLK):
+        for i in range(n):
+            th[i, b] = Y[b, i]
+            dth[i, b] = Y[b, n + i]
+        vx[b] = Y[b, 2 * n + 2]
+        vy[b] = Y[b, 2 * n + 3]
+    for i in range(n):
+        for b in range(BLK):
+            s[i, b] = math.sin(th[i, b])
+            c[i, b] = math.cos(th[i, b])
+        for b in range(BLK):
+            a1[i, b] = s[i, b] * dth[i, b]
+            a2[i, b] = c[i, b] * dth[i, b]
+    # link velocities E v + L_theta theta_dot: xd = vx + F (s dth), yd = vy - F (c dth)
+    _F2_b(vec, a1, a2, f1, f2, r1, r2, n)
+    ct, cn, cr = vec[_CT], vec[_CN], vec[_CR]
+    for b in range(BLK):
+        sfx[b] = 0.0
+        sfy[b] = 0.0
+    for i in range(n):
+        cti, cni = ct[i], cn[i]
+        for b in range(BLK):
+            xd = vx[b] + f1[i, b]
+            yd = vy[b] - f2[i, b]
+            vt = c[i, b] * xd + s[i, b] * yd
+            vn = -s[i, b] * xd + c[i, b] * yd
+            ft = cti * vt
+            fn = cni * vn
+            fx[i, b] = c[i, b] * ft - s[i, b] * fn
+            fy[i, b] = s[i, b] * ft + c[i, b] * fn
+            sfx[b] += fx[i, b]
+            sfy[b] += fy[i, b]
+    _FT2_b(vec, fx, fy, g1, g2, r1, r2, n)  # on_theta = s F^T fx - c F^T fy + cr dth
+    for i in range(n):
+        for b in range(BLK):
+            w = dth[i, b] * dth[i, b]
+            a1[i, b] = c[i, b] * w
+            a2[i, b] = s[i, b] * w
+    # Coriolis s H (c w) - c H (s w), H = L A T^-1 A^T L
+    _AtL2_b(vec, a1, a2, r1, r2, n)
+    _tri_solve2_b(vec, r1, r2, n - 1)
+    _LA2_b(vec, r1, r2, f1, f2, n)
+    for i in range(n):
+        cri = cr[i]
+        for b in range(BLK):
+            on_theta = s[i, b] * g1[i, b] - c[i, b] * g2[i, b] + cri * dth[i, b]
+            rhs[i, b] = -(s[i, b] * f1[i, b] - c[i, b] * f2[i, b]) - on_theta
+    # springs and dampers B K_J B^T theta + B D_J B^T theta_dot: (B t)_i = t_i - t_{i-1}
+    kj, dj = vec[_KJ], vec[_DJ]
+    for b in range(BLK):
+        pv[b] = 0.0
+    for k in range(n - 1):
+        kk, dk = kj[k], dj[k]
+        for b in range(BLK):
+            t = kk * (th[k, b] - th[k + 1, b]) + dk * (dth[k, b] - dth[k + 1, b])
+            rhs[k, b] -= t - pv[b]
+            pv[b] = t
+    for b in range(BLK):
+        rhs[n - 1, b] += pv[b]
+    for a in range(act.shape[0]):  # + B_a u
+        j = act[a]
+        for b in range(BLK):
+            rhs[j, b] += U[b, a]
+            rhs[j + 1, b] -= U[b, a]
+    # theta_ddot = J_theta^-1 rhs by Woodbury: (W + U^T J^-1 U) lam = U^T J^-1 rhs, unknowns
+    # interleaved per joint (lam_s,k, lam_c,k); lower band band[j, d] = A[j, j - d]
+    m = 2 * (n - 1)
+    wv, ij, l_ = vec[_W], vec[_INVJ], vec[_L]
+    td, to = vec[_TDIAG], vec[_TOFF]
+    for k in range(n - 1):
+        j = 2 * k
+        wa, wb, ia, ib, la, lb, tdk = wv[k], wv[k + 1], ij[k], ij[k + 1], l_[k], l_[k + 1], td[k]
+        tok = to[k - 1] if k > 0 else 0.0
+        for b in range(BLK):
+            s0, c0, s1, c1 = s[k, b], c[k, b], s[k + 1, b], c[k + 1, b]
+            ws0 = wa * s0 * s0
+            wc0 = wa * c0 * c0
+            wsc0 = wa * s0 * c0
+            band[j, 0, b] = tdk + ws0 + wb * s1 * s1
+            band[j + 1, 0, b] = tdk + wc0 + wb * c1 * c1
+            band[j + 1, 1, b] = wsc0 + wb * s1 * c1
+            band[j, 3, b] = 0.0
+            if k > 0:  # coupling to joint k-1 through link k
+                band[j, 1, b] = wsc0
+                band[j, 2, b] = tok + ws0
+                band[j + 1, 2, b] = tok + wc0
+                band[j + 1, 3, b] = wsc0
+            else:
+                band[j, 1, b] = 0.0
+                band[j, 2, b] = 0.0
+                band[j + 1, 2, b] = 0.0
+                band[j + 1, 3, b] = 0.0
+            z0 = la * rhs[k, b] * ia
+            z1 = lb * rhs[k + 1, b] * ib
+            lam[j, b] = s0 * z0 + s1 * z1
+            lam[j + 1, b] = c0 * z0 + c1 * z1
+    # Cholesky in band storage, L[j, j - d] = band[j, d], pivots kept as reciprocals
+    for j in range(m):
+        for b in range(BLK):
+            l3 = band[j, 3, b] * band[j - 3, 0, b] if j >= 3 else 0.0
+            l2 = 0.0
+            if j >= 2:
+                l2 = band[j, 2, b]
+                if j >= 3:
+                    l2 -= l3 * band[j - 2, 1, b]
+                l2 *= band[j - 2, 0, b]
+            l1 = 0.0
+            if j >= 1:
+                l1 = band[j, 1, b]
+                if j >= 3:
+                    l1 -= l3 * band[j - 1, 2, b]
+                if j >= 2:
+                    l1 -= l2 * band[j - 1, 1, b]
+                l1 *= band[j - 1, 0, b]
+            band[j, 3, b] = l3
+            band[j, 2, b] = l2
+            band[j, 1, b] = l1
+            band[j, 0, b] = 1.0 / math.sqrt(band[j, 0, b] - l3 * l3 - l2 * l2 - l1 * l1)
+    for j in range(m):  # L x = b
+        for b in range(BLK):
+            acc = lam[j, b]
+            if j >= 1:
+                acc -= band[j, 1, b] * lam[j - 1, b]
+            if j >= 2:
+                acc -= band[j, 2, b] * lam[j - 2, b]
+            if j >= 3:
+                acc -= band[j, 3, b] * lam[j - 3, b]
+            lam[j, b] = acc * band[j, 0, b]
+    for j in range(m - 1, -1, -1):  # L^T x = b
+        for b in range(BLK):
+            acc = lam[j, b]
+            if j + 1 < m:
+                acc -= band[j + 1, 1, b] * lam[j + 1, b]
+            if j + 2 < m:
+                acc -= band[j + 2, 2, b] * lam[j + 2, b]
+            if j + 3 < m:
+                acc -= band[j + 3, 3, b] * lam[j + 3, b]
+            lam[j, b] = acc * band[j, 0, b]
+    # theta_ddot = z - J^-1 U lam, (A lam)_i = lam_{i-1} + lam_i
+    for i in range(n):
+        li, iji = l_[i], ij[i]
+        for b in range(BLK):
+            als = 0.0
+            alc = 0.0
+            if i > 0:
+                als += lam[2 * (i - 1), b]
+                alc += lam[2 * (i - 1) + 1, b]
+            if i < n - 1:
+                als += lam[2 * i, b]
+                alc += lam[2 * i + 1, b]
+            dd[i, b] = rhs[i, b] * iji - li * (s[i, b] * als + c[i, b] * alc) * iji
+    for b in range(BLK):
+        for i in range(n):
+            DY[b, i] = dth[i, b]
+            DY[b, n + i] = dd[i, b]
+        DY[b, 2 * n] = vx[b]
+        DY[b, 2 * n + 1] = vy[b]
+        DY[b, 2 * n + 2] = -sfx[b] / mass
+        DY[b, 2 * n + 3] = -sfy[b] / mass
 
 
 @njit(**_JIT)
@@ -472,6 +628,9 @@ def _bad(y, n, max_rate, max_speed, joint_limit):
 def control_step(y0, action, alive, prev_u, prev_valid, vec, mats, C1, C2, E0, C0, act, jl, sc):
     """Advance N bodies by one control period (the substep loop of SwimmerCore.step, compiled).
 
+    Bodies go in blocks of BLK (the last block padded with copies of its last body, whose
+    results are dropped); everything but the nonlinear derivative runs body by body.
+
     :param y0: (N, 2n+4) states [theta, theta_dot, com, v] at the start of the period (not modified).
     :param action: (N, l) actions in [-1, 1].
     :param alive: (N,) bool, bodies to commit (the others keep y0, their prev_u and prev_valid).
@@ -500,118 +659,143 @@ def control_step(y0, action, alive, prev_u, prev_valid, vec, mats, C1, C2, E0, C
     pv_out = prev_valid.copy()
     div_out = np.zeros(N, dtype=np.bool_)
     out = np.empty((3, N))
-    wk = np.empty((13, n))
-    band = np.empty((2 * (n - 1), 4))
-    lam = np.empty(2 * (n - 1))
-    k1, k2, k3, k4 = np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny)
-    yb, ys, yn = np.empty(ny), np.empty(ny), np.empty(ny)
-    ust = np.empty((4, l_))
-    ucmd = np.empty(l_)
-    sp = np.empty(l_)
+    m = 2 * (n - 1)
+    W = np.empty((16, n, BLK))
+    band = np.empty((m, 4, BLK))
+    lam = np.empty((m, BLK))
+    v3 = np.empty((5, BLK))
+    wk = np.empty((5, n))
+    K = np.empty((4, BLK, ny))
+    YB, YS, YN = np.empty((BLK, ny)), np.empty((BLK, ny)), np.empty((BLK, ny))
+    US = np.empty((4, BLK, l_))
+    UC, SP, UL = np.empty((BLK, l_)), np.empty((BLK, l_)), np.empty((BLK, l_))
+    cst, pst, ppst = np.empty((4, BLK)), np.empty((4, BLK)), np.empty((4, BLK))
+    div = np.zeros(BLK, dtype=np.bool_)
+    valid = np.zeros(BLK, dtype=np.bool_)
+    acc_c, acc_p, acc_pp = np.empty(BLK), np.empty(BLK), np.empty(BLK)
     ubar = np.empty(l_)
-    ulast = np.empty(l_)
-    cst = np.empty(4)
-    pst = np.empty(4)
-    ppst = np.empty(4)
     half = 0.5 * h
     h6 = h / 6.0
     servo = mode == 1
-    for b in range(N):
-        for a in range(l_):
-            if servo:
-                sp[a] = phi_eta_a[a] + action[b, a] * srange[a]
-            else:
-                ucmd[a] = action[b, a] * lim[a]
-            ulast[a] = prev_u[b, a]
-        for i in range(ny):
-            yb[i] = y0[b, i]
-        div = False
-        valid = prev_valid[b]
-        acc_c = 0.0
-        acc_p = 0.0
-        acc_pp = 0.0
+    for b0 in range(0, N, BLK):
+        nb = min(BLK, N - b0)
+        for bb in range(BLK):
+            src = b0 + min(bb, nb - 1)
+            for a in range(l_):
+                SP[bb, a] = phi_eta_a[a] + action[src, a] * srange[a]
+                UC[bb, a] = action[src, a] * lim[a]
+                UL[bb, a] = prev_u[src, a]
+            for i in range(ny):
+                YB[bb, i] = y0[src, i]
+            div[bb] = False
+            valid[bb] = prev_valid[src]
+            acc_c[bb] = 0.0
+            acc_p[bb] = 0.0
+            acc_pp[bb] = 0.0
         for _s in range(S):
             for st in range(4):
-                # the stage state: y, y + h/2 k1, y + h/2 k2, y + h k3 (non-finite entries -> 0)
-                if st == 0:
-                    for i in range(ny):
-                        ys[i] = yb[i]
+                # the stage states: y, y + h/2 k1, y + h/2 k2, y + h k3 (non-finite entries -> 0)
+                fac = h if st == 3 else half
+                for bb in range(BLK):
+                    if st == 0:
+                        for i in range(ny):
+                            YS[bb, i] = YB[bb, i]
+                    else:
+                        for i in range(ny):
+                            x = YB[bb, i] + fac * K[st - 1, bb, i]
+                            YS[bb, i] = x if math.isfinite(x) else 0.0
+                    if servo:
+                        _servo(YS[bb], SP[bb], act, kp, kd, lim, US[st, bb], n)
+                    else:
+                        for a in range(l_):
+                            US[st, bb, a] = UC[bb, a]
+                if dyn == 0:
+                    _deriv_nl_b(vec, YS, US[st], act, K[st], W, band, lam, v3, n, mass)
                 else:
-                    kk = k1 if st == 1 else (k2 if st == 2 else k3)
-                    fac = h if st == 3 else half
-                    for i in range(ny):
-                        x = yb[i] + fac * kk[i]
-                        ys[i] = x if math.isfinite(x) else 0.0
-                us = ust[st]
-                if servo:
-                    _servo(ys, sp, act, kp, kd, lim, us, n)
+                    for bb in range(BLK):
+                        _deriv_bl(vec, mats, C1, C2, E0, C0, mass, act, YS[bb], US[st, bb], K[st, bb], wk, n)
+                for bb in range(BLK):
+                    cst[st, bb], pst[st, bb], ppst[st, bb] = _integrands(cost, YS[bb], US[st, bb], eta, act, n)
+            for bb in range(BLK):
+                for i in range(ny):
+                    YN[bb, i] = YB[bb, i] + h6 * (((K[0, bb, i] + 2.0 * K[1, bb, i]) + 2.0 * K[2, bb, i]) + K[3, bb, i])
+                # stage-weighted means over the substep
+                acc_p[bb] += (((pst[0, bb] + 2.0 * pst[1, bb]) + 2.0 * pst[2, bb]) + pst[3, bb]) / 6.0
+                acc_pp[bb] += (((ppst[0, bb] + 2.0 * ppst[1, bb]) + 2.0 * ppst[2, bb]) + ppst[3, bb]) / 6.0
+                for a in range(l_):
+                    ubar[a] = (((US[0, bb, a] + 2.0 * US[1, bb, a]) + 2.0 * US[2, bb, a]) + US[3, bb, a]) / 6.0
+                if cost == 4:
+                    # torque rate on the RK4 grid: du_s = (ubar_s - ubar_{s-1}) / h, 0 right after a reset
+                    r = 0.0
+                    if valid[bb]:
+                        for a in range(l_):
+                            du = (ubar[a] - UL[bb, a]) / h
+                            r += du * du
+                    acc_c[bb] += r
                 else:
-                    for a in range(l_):
-                        us[a] = ucmd[a]
-                kd_ = k1 if st == 0 else (k2 if st == 1 else (k3 if st == 2 else k4))
-                _deriv(dyn, vec, mats, C1, C2, E0, C0, mass, act, ys, us, kd_, wk, band, lam, n)
-                cst[st], pst[st], ppst[st] = _integrands(cost, ys, us, eta, act, n)
-            for i in range(ny):
-                yn[i] = yb[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i])
-            # stage-weighted means over the substep
-            acc_p += (((pst[0] + 2.0 * pst[1]) + 2.0 * pst[2]) + pst[3]) / 6.0
-            acc_pp += (((ppst[0] + 2.0 * ppst[1]) + 2.0 * ppst[2]) + ppst[3]) / 6.0
-            for a in range(l_):
-                ubar[a] = (((ust[0, a] + 2.0 * ust[1, a]) + 2.0 * ust[2, a]) + ust[3, a]) / 6.0
-            if cost == 4:
-                # torque rate on the RK4 grid: du_s = (ubar_s - ubar_{s-1}) / h, 0 right after a reset
-                r = 0.0
-                if valid:
-                    for a in range(l_):
-                        du = (ubar[a] - ulast[a]) / h
-                        r += du * du
-                acc_c += r
+                    acc_c[bb] += (((cst[0, bb] + 2.0 * cst[1, bb]) + 2.0 * cst[2, bb]) + cst[3, bb]) / 6.0
+                for a in range(l_):
+                    UL[bb, a] = ubar[a]
+                valid[bb] = True
+                if not div[bb]:
+                    if _bad(YN[bb], n, max_rate, max_speed, joint_limit):
+                        div[bb] = True
+                    else:
+                        for i in range(ny):
+                            YB[bb, i] = YN[bb, i]
+        for bb in range(nb):
+            b = b0 + bb
+            power = acc_p[bb] / S
+            if not servo:  # exact mean power of a held torque: u . (phi(t+dt) - phi(t)) / dt
+                pw = 0.0
+                for a in range(l_):
+                    j = act[a]
+                    pw += ((YB[bb, j] - y0[b, j]) - (YB[bb, j + 1] - y0[b, j + 1])) * UC[bb, a]
+                power = pw / dt
+            out[0, b] = power
+            out[1, b] = acc_pp[bb] / S
+            out[2, b] = power if cost == 5 else acc_c[bb] / S
+            if alive[b]:
+                for i in range(ny):
+                    y_out[b, i] = YB[bb, i]
+                for a in range(l_):
+                    pu_out[b, a] = UL[bb, a]
+                pv_out[b] = True
+                div_out[b] = div[bb]
             else:
-                acc_c += (((cst[0] + 2.0 * cst[1]) + 2.0 * cst[2]) + cst[3]) / 6.0
-            for a in range(l_):
-                ulast[a] = ubar[a]
-            valid = True
-            if not div:
-                if _bad(yn, n, max_rate, max_speed, joint_limit):
-                    div = True
-                else:
-                    for i in range(ny):
-                        yb[i] = yn[i]
-        power = acc_p / S
-        if not servo:  # exact mean power of a held torque: u . (phi(t+dt) - phi(t)) / dt
-            pw = 0.0
-            for a in range(l_):
-                j = act[a]
-                pw += ((yb[j] - y0[b, j]) - (yb[j + 1] - y0[b, j + 1])) * ucmd[a]
-            power = pw / dt
-        out[0, b] = power
-        out[1, b] = acc_pp / S
-        out[2, b] = power if cost == 5 else acc_c / S
-        if alive[b]:
-            for i in range(ny):
-                y_out[b, i] = yb[i]
-            for a in range(l_):
-                pu_out[b, a] = ulast[a]
-            pv_out[b] = True
-            div_out[b] = div
-        else:
-            for i in range(ny):
-                y_out[b, i] = y0[b, i]
+                for i in range(ny):
+                    y_out[b, i] = y0[b, i]
     return y_out, pu_out, pv_out, div_out, out
 
 
 # ----------------------------------------------------------------------------- checks and the expert
 @njit(**_JIT)
 def derivative(y, u, vec, mats, C1, C2, E0, C0, act, dyn, mass):
-    """The state derivatives (N, 2n+4) of eq. (1) (dyn 0) or eq. (3) (dyn 1) under torques u (N, l)."""
+    """The state derivatives (N, 2n+4) of eq. (1) (dyn 0, in blocks of BLK as in control_step) or
+    eq. (3) (dyn 1) under torques u (N, l)."""
     N, ny = y.shape
     n = (ny - 4) // 2
+    l_ = u.shape[1]
     out = np.empty((N, ny))
-    wk = np.empty((13, n))
-    band = np.empty((2 * (n - 1), 4))
-    lam = np.empty(2 * (n - 1))
-    for b in range(N):
-        _deriv(dyn, vec, mats, C1, C2, E0, C0, mass, act, y[b], u[b], out[b], wk, band, lam, n)
+    W = np.empty((16, n, BLK))
+    band = np.empty((2 * (n - 1), 4, BLK))
+    lam = np.empty((2 * (n - 1), BLK))
+    v3 = np.empty((5, BLK))
+    wk = np.empty((5, n))
+    Y, U, DY = np.empty((BLK, ny)), np.empty((BLK, l_)), np.empty((BLK, ny))
+    if dyn == 1:
+        for b in range(N):
+            _deriv_bl(vec, mats, C1, C2, E0, C0, mass, act, y[b], u[b], out[b], wk, n)
+        return out
+    for b0 in range(0, N, BLK):
+        nb = min(BLK, N - b0)
+        for bb in range(BLK):
+            src = b0 + min(bb, nb - 1)
+            Y[bb] = y[src]
+            U[bb] = u[src]
+        _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass)
+        for bb in range(nb):
+            out[b0 + bb] = DY[bb]
     return out
 
 
@@ -679,7 +863,7 @@ def min_clearance(theta, vec):
     twin of :func:`swimenv.model.contact.min_clearance` (inf for n < 3)."""
     N, n = theta.shape
     out = np.empty(N)
-    im, l_ = vec[_INVM], vec[_L]
+    l_ = vec[_L]
     xs = np.empty(n + 1)
     ys = np.empty(n + 1)
     cx, cy = np.empty(n), np.empty(n)
