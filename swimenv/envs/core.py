@@ -66,6 +66,44 @@ def numba_available() -> bool:
     return True
 
 
+# Allowed ranges of the numeric kwargs (closed, in SI units; stated in the SwimmerEnv docstring).
+# They keep make() and step() bounded in time and memory and every reward and info finite:
+# n_links and substeps bound the work per step, control_dt and episode_seconds the steps per
+# episode (<= 1e9), reward_floor x steps stays below 1e15, torque_margin / torque_limit and
+# the gains keep torques and powers finite.
+KWARG_BOUNDS: dict[str, tuple[float, float]] = {
+    "target_speed": (1e-3, 1.0),  # |v| in m/s
+    "n_links": (2, 100),
+    "control_dt": (1e-5, 0.1),
+    "substeps": (1, 1000),
+    "episode_seconds": (1e-5, 1e4),
+    "torque_margin": (0.0, 1e3),
+    "torque_limit": (0.0, 1.0),
+    "w_cost": (0.0, 1e6),
+    "w_speed": (0.0, 1e6),
+    "reward_floor": (0.0, 1e6),
+    "obs_noise": (0.0, 10.0),
+    "reset_noise": (0.0, 1.0),
+    "servo_kp": (0.0, 1.0),
+    "servo_kd": (0.0, 1.0),
+    "servo_margin": (0.0, 100.0),
+    "joint_limit": (0.0, math.pi),
+    "max_rate": (0.0, 1e4),
+    "max_speed": (0.0, 100.0),
+    "phase_clock": (1e-2, 1e4),
+    "c_ref": (1e-30, 1e30),
+    "gait_omega": (1e-2, 1e4),
+}
+
+
+def _short(v) -> str:
+    """A value for an error message, cut to 80 characters (an array prints its type and shape)."""
+    if isinstance(v, np.ndarray):
+        return f"an array of shape {v.shape}"
+    r = repr(v)
+    return r if len(r) <= 80 else r[:77] + "..."
+
+
 @dataclass(frozen=True)
 class SwimmerConfig:
     """All keyword arguments of the swimmer envs, validated (see the env docstring for meanings)."""
@@ -102,75 +140,107 @@ class SwimmerConfig:
 
     def __post_init__(self) -> None:
         s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        if str(self.posture).lower() not in ("u", "straight"):
-            raise ValueError(f"posture must be 'u' or 'straight', got {self.posture!r}")
-        s("posture", str(self.posture).lower())
-        if self.cost not in COST_NAMES:
-            raise ValueError(f"cost must be one of {', '.join(COST_NAMES)}, got {self.cost!r}")
-        if self.dynamics not in DYNAMICS:
-            raise ValueError(f"dynamics must be one of {DYNAMICS}, got {self.dynamics!r}")
-        if self.action_mode not in ACTION_MODES:
-            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
-        ts = float(self.target_speed)
-        if not (math.isfinite(ts) and ts != 0.0):
-            raise ValueError(f"target_speed must be a finite non-zero speed in m/s, got {self.target_speed!r}")
+        # Every kwarg is checked for its type and its range (KWARG_BOUNDS, stated in the env
+        # docstring): the bounds keep make() and step() finite in time, memory and value.
+        B = KWARG_BOUNDS
+
+        def choice(name, options, lower=False):
+            v = getattr(self, name)
+            if not isinstance(v, str) or (v.lower() if lower else v) not in options:
+                raise ValueError(f"{name} must be one of {', '.join(map(repr, options))}, got {_short(v)}")
+            return v.lower() if lower else v
+
+        def num(name, value=None, *, optional=False, allow_zero=False):
+            v = getattr(self, name) if value is None else value
+            if v is None and optional:
+                return None
+            lo, hi = B[name]
+            rng = f"[{lo:g}, {hi:g}]" if allow_zero or lo > 0 else f"({lo:g}, {hi:g}]"
+            if isinstance(v, (bool, np.bool_, str, bytes)) or np.ndim(v) != 0:
+                raise ValueError(f"{name} must be a number in {rng}, got {_short(v)}")
+            try:
+                x = float(v)
+            except (TypeError, ValueError):
+                raise ValueError(f"{name} must be a number in {rng}, got {_short(v)}") from None
+            if not (math.isfinite(x) and lo <= x <= hi and (x > 0 or allow_zero or lo > 0)):
+                raise ValueError(f"{name} must be a finite number in {rng}, got {_short(v)}")
+            return x
+
+        def integer(name, value):
+            lo, hi = B[name]
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+                raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {_short(value)}")
+            return int(value)
+
+        s("posture", choice("posture", ("u", "straight"), lower=True))
+        choice("cost", tuple(COST_NAMES))
+        choice("dynamics", DYNAMICS)
+        choice("action_mode", ACTION_MODES)
+        if self.backend is not None and not isinstance(self.backend, str):
+            raise ValueError(f"backend must be a string or None, got {_short(self.backend)}")
+        lo_v, hi_v = B["target_speed"]
+        v = self.target_speed
+        try:
+            ts = float(v) if not isinstance(v, (bool, np.bool_, str, bytes)) and np.ndim(v) == 0 else math.nan
+        except (TypeError, ValueError):
+            ts = math.nan
+        if not (math.isfinite(ts) and lo_v <= abs(ts) <= hi_v):
+            raise ValueError(f"target_speed must be a signed speed with {lo_v:g} <= |v| <= {hi_v:g} m/s, got {_short(v)}")
         s("target_speed", ts)
-        n = self.n_links
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
-            raise ValueError(f"n_links must be an integer >= 2, got {n!r}")
-        s("n_links", int(n))
-        s("actuated", parse_actuated(self.actuated, self.n_links))
-        dt = DEFAULT_CONTROL_DT[self.action_mode] if self.control_dt is None else float(self.control_dt)
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"control_dt must be a finite period > 0 s, got {self.control_dt!r}")
+        s("n_links", integer("n_links", self.n_links))
+        a = self.actuated
+        if not (a is None or isinstance(a, str) or (isinstance(a, (list, tuple, np.ndarray)) and np.ndim(a) == 1
+                                                      and all(isinstance(i, (int, np.integer))
+                                                              and not isinstance(i, (bool, np.bool_)) for i in a))):
+            raise ValueError(f"actuated must be 'all', 'odd', 'even', '1,5,9' (1-based) or a list of 0-based "
+                             f"joint indices, got {_short(a)}")
+        s("actuated", parse_actuated(a, self.n_links))
+        dt = DEFAULT_CONTROL_DT[self.action_mode] if self.control_dt is None else num("control_dt")
         s("control_dt", dt)
         if self.substeps is None:
             # RK4 steps of at most MAX_RK4_STEP (the studies' choice) at any control period
             s("substeps", max(1, int(math.ceil(dt / MAX_RK4_STEP[self.action_mode] - 1e-9))))
-        sub = self.substeps
-        if isinstance(sub, bool) or not isinstance(sub, (int, np.integer)) or sub < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {sub!r}")
-        s("substeps", int(sub))
-        for name, lo in (("episode_seconds", 0.0), ("torque_margin", 0.0), ("reward_floor", 0.0),
-                         ("servo_kp", 0.0), ("servo_margin", 0.0), ("joint_limit", 0.0), ("max_rate", 0.0),
-                         ("max_speed", 0.0)):
-            val = float(getattr(self, name))
-            if not (math.isfinite(val) and val > lo):
-                raise ValueError(f"{name} must be a finite number > {lo:g}, got {getattr(self, name)!r}")
-            s(name, val)
+        s("substeps", integer("substeps", self.substeps))
+        for name in ("episode_seconds", "torque_margin", "reward_floor", "servo_kp", "servo_margin", "joint_limit",
+                     "max_rate", "max_speed"):
+            s(name, num(name))
         for name in ("w_cost", "w_speed", "obs_noise", "reset_noise", "servo_kd"):
-            val = float(getattr(self, name))
-            if not (math.isfinite(val) and val >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {getattr(self, name)!r}")
-            s(name, val)
+            s(name, num(name, allow_zero=True))
         if self.episode_seconds < dt:
             raise ValueError(f"episode_seconds ({self.episode_seconds}) must be at least one control period ({dt})")
+        if abs(self.target_speed) >= self.max_speed:
+            raise ValueError(f"max_speed ({self.max_speed} m/s) must exceed |target_speed| ({abs(self.target_speed)})")
         if self.torque_limit is not None:
-            lim = np.asarray(self.torque_limit, dtype=float)
+            lim = self.torque_limit
+            lo, hi = B["torque_limit"]
+            msg = (f"torque_limit must be a value in ({lo:g}, {hi:g}] N m or one per actuated joint "
+                   f"({len(self.actuated)}), got {_short(lim)}")
+            if isinstance(lim, (str, bytes, bool, dict)) or (np.ndim(lim) == 0 and not isinstance(lim, (int, float, np.number))):
+                raise ValueError(msg)
+            try:
+                lim = np.asarray(lim, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(msg) from None
             if lim.ndim == 0:
                 lim = np.full(len(self.actuated), float(lim))
-            if lim.shape != (len(self.actuated),) or not np.all(np.isfinite(lim)) or np.any(lim <= 0):
-                raise ValueError(f"torque_limit must be a positive N m value or one per actuated joint "
-                                 f"({len(self.actuated)}), got {self.torque_limit!r}")
+            if lim.shape != (len(self.actuated),) or not np.all(np.isfinite(lim)) or np.any(lim <= lo) \
+                    or np.any(lim > hi):
+                raise ValueError(msg)
             s("torque_limit", tuple(float(x) for x in lim))
         pc = self.phase_clock
-        if pc is not None and pc is not False:
-            if pc is True or (isinstance(pc, str) and pc == "gait"):
-                s("phase_clock", "gait")
-            else:
-                w = float(pc)
-                if not (math.isfinite(w) and w > 0):
-                    raise ValueError(f"phase_clock must be None, 'gait' or a frequency > 0 rad/s, got {pc!r}")
-                s("phase_clock", w)
-        else:
+        if pc is None or pc is False:
             s("phase_clock", None)
+        elif pc is True or (isinstance(pc, str) and pc == "gait"):
+            s("phase_clock", "gait")
+        else:
+            s("phase_clock", num("phase_clock"))
         for name in ("c_ref", "gait_omega"):
-            val = getattr(self, name)
-            if val is not None:
-                val = float(val)
-                if not (math.isfinite(val) and val > 0):
-                    raise ValueError(f"{name} must be a finite number > 0, got {getattr(self, name)!r}")
-                s(name, val)
+            s(name, num(name, optional=True))
+        for name in ("contact_clearance", "speed_tau"):  # their ranges are checked below
+            v = getattr(self, name, None)
+            if v is not None and (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
+                                                                                          np.floating))):
+                raise ValueError(f"{name} must be a number or None, got {_short(v)}")
 
         # the task's rules (shared with the gait optimisers, swimenv.model.contact.TaskRules)
         if self.contact_clearance is not None:

@@ -15,17 +15,60 @@ __all__ = ["SwimmerEnv", "validate_actions"]
 
 
 def validate_actions(action, shape: tuple[int, ...]) -> np.ndarray:
-    """Actions as float64 of ``shape``, clipped to [-1, 1].
+    """Actions as float64 of exactly ``shape`` (never reshaped), clipped to [-1, 1].
 
-    :raises ValueError: wrong size, or a NaN / infinite entry.
+    :raises ValueError: not numeric, another shape (a transposed batch too), or a NaN / infinite entry.
     """
-    a = np.asarray(action, dtype=np.float64)
-    if a.size != int(np.prod(shape)):
-        raise ValueError(f"action must have shape {shape}, got {a.shape}")
-    a = a.reshape(shape)
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be a numeric array of shape {shape}, got {type(action).__name__}") from None
+    if a.shape != tuple(shape):
+        raise ValueError(f"action must have shape {tuple(shape)}, got {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"action contains NaN or infinite values: {a}")
+        raise ValueError("action contains NaN or infinite values")
     return np.clip(a, -1.0, 1.0)
+
+
+def validate_seed(seed, n: int | None = None) -> None:
+    """``seed``: None or an int >= 0 (or, for a vector env of ``n`` bodies, a list of ``n`` of them).
+
+    :raises TypeError: another type. :raises ValueError: a negative seed or a list of the wrong length.
+    """
+    def one(x):
+        if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
+            raise TypeError(f"seed must be None or an int >= 0{' (or a list of ints)' if n else ''}, "
+                            f"got {type(x).__name__}")
+        if x < 0:
+            raise ValueError(f"seed must be >= 0, got {x}")
+
+    if seed is None:
+        return
+    if n is not None and isinstance(seed, (list, tuple, np.ndarray)):
+        if len(seed) != n:
+            raise ValueError(f"seed must be an int or a list of {n} seeds, got {len(seed)}")
+        for x in seed:
+            one(x)
+        return
+    one(seed)
+
+
+def validate_options(options, allowed: tuple[str, ...]) -> dict[str, Any]:
+    """``options``: None or a dict with keys in ``allowed``; ``from_rest`` must be a bool.
+
+    :raises TypeError: not a dict, or ``from_rest`` not a bool. :raises ValueError: an unknown key.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(f"options must be None or a dict, got {type(options).__name__}")
+    bad = sorted(str(k) for k in options if k not in allowed)
+    if bad:
+        raise ValueError(f"unknown reset option(s) {bad}; allowed: {list(allowed)}")
+    fr = options.get("from_rest", False)
+    if not isinstance(fr, (bool, np.bool_)):
+        raise TypeError(f"options['from_rest'] must be a bool, got {fr!r}")
+    return dict(options)
 
 
 def _scalar_info(info: dict, i: int) -> dict[str, Any]:
@@ -166,6 +209,11 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
        (:class:`swimenv.model.contact.TaskRules` defines both rules once).
     3. Truncation: ``episode_seconds`` (2 s, ~12 periods of the power gait) of simulated time.
 
+    After an episode has ended (terminated or truncated), ``step()`` raises ``RuntimeError``
+    until ``reset()`` is called, as it does before the first ``reset()`` (Gymnasium leaves
+    stepping an ended episode undefined; here it is refused rather than continued with frozen
+    time). The vector env resets ended sub-envs itself (``autoreset_mode``).
+
     ## Arguments
 
     ```python
@@ -199,6 +247,29 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `c_ref`, `gait_omega` | float     | `None`        | override the solver's optimal mean cost / frequency (with `torque_limit`, the solver is not called) |
     | `backend`         | str           | `None`        | `"numba"`: the compiled control step (:mod:`swimenv.model.compiled`, default when numba imports); `"numpy"`: the reference code; they agree to ~1e-11 |
     | `render_mode`     | str           | `None`        | `"rgb_array"` (and `"human"` where a display exists) |
+
+    Every argument is checked at ``make()``: a wrong type or a value outside its range raises
+    ``ValueError`` naming the argument and its range (``swimenv.envs.core.KWARG_BOUNDS``). The
+    ranges keep a step bounded in time and memory and every reward and info finite:
+
+    | Parameter | Allowed | Parameter | Allowed |
+    |-----------|---------|-----------|---------|
+    | `posture` | "u", "straight" | `n_links` | int in [2, 100] |
+    | `target_speed` | 1e-3 <= abs(v) <= 1 m/s, below `max_speed` | `substeps` | int in [1, 1000] |
+    | `control_dt` | [1e-5, 0.1] s | `episode_seconds` | [control_dt, 1e4] s |
+    | `torque_margin` | (0, 1e3] | `torque_limit` | (0, 1] N m, scalar or one per actuated joint |
+    | `w_cost`, `w_speed` | [0, 1e6] | `reward_floor` | (0, 1e6] |
+    | `obs_noise` | [0, 10] | `reset_noise` | [0, 1] |
+    | `servo_kp` | (0, 1] N m/rad | `servo_kd` | [0, 1] N m s/rad |
+    | `servo_margin` | (0, 100] | `joint_limit` | (0, pi] rad |
+    | `max_rate` | (0, 1e4] rad/s | `max_speed` | (0, 100] m/s |
+    | `phase_clock` | None, "gait", [1e-2, 1e4] rad/s | `c_ref` | None or [1e-30, 1e30] |
+    | `gait_omega` | None or [1e-2, 1e4] rad/s | `cost`, `dynamics`, `action_mode` | the names above |
+
+    ``reset(seed=...)`` takes None or an int >= 0 (the vector env also a list of them, one per
+    body), ``reset(options=...)`` None or a dict with ``from_rest`` (a bool; the vector env also
+    ``reset_mask``, a bool array); anything else raises ``TypeError`` / ``ValueError``. An action
+    must have exactly the action space's shape (a vector env's (N, l), never reshaped).
 
     With rl-zoo: ``python -m rl_zoo3.train --algo ppo --env swimenv/Jellyfish-v0
     --gym-packages swimenv`` (the package registers its ids on import).
@@ -250,8 +321,10 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
 
     # ----------------------------------------------------------------- gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
-        self._from_rest = bool((options or {}).get("from_rest", False))
+        validate_seed(seed)
+        options = validate_options(options, ("from_rest",))
+        super().reset(seed=None if seed is None else int(seed))
+        self._from_rest = bool(options.get("from_rest", False))
         self.core.reset_bodies(np.array([0]), [self.np_random], from_rest=self._from_rest)
         self._needs_reset = False
         obs = self.core.observe([self.np_random])[0]
@@ -270,13 +343,18 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
                 "time": 0.0}
 
     def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step(): the episode has not started or has ended "
+                               "(terminated or truncated)")
         a = validate_actions(action, (self.core.l,))
         out = self.core.step(a[None])
         obs = self.core.observe([self.np_random])[0]
         info = _scalar_info(out["info"], 0)
         if self.render_mode == "human":
             self.render()
-        return obs, float(out["reward"][0]), bool(out["terminated"][0]), bool(out["truncated"][0]), info
+        term, trunc = bool(out["terminated"][0]), bool(out["truncated"][0])
+        self._needs_reset = term or trunc  # stepping an ended episode raises (call reset())
+        return obs, float(out["reward"][0]), term, trunc, info
 
     def render(self):
         if self.render_mode is None:

@@ -27,7 +27,7 @@ from gymnasium.vector.utils import batch_space
 
 from swimenv.envs.core import CoreProperties, SwimmerConfig, SwimmerCore
 from swimenv.envs.render import SwimmerRenderer
-from swimenv.envs.swimmer import validate_actions
+from swimenv.envs.swimmer import validate_actions, validate_options, validate_seed
 
 __all__ = ["SwimmerVectorEnv"]
 
@@ -83,20 +83,21 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
-            seeds = [seeds[int(i)] for i in idx]
+            seeds = [int(seeds[int(i)]) for i in idx]
         for i, s in zip(idx, seeds):
             self._rngs[int(i)] = seeding.np_random(s)[0]
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
         """Reset all sub-envs (or those of ``options["reset_mask"]``); ``seed`` may be an int
         (sub-env i gets seed + i) or a list of seeds. ``options["from_rest"]`` starts at v = 0."""
-        options = dict(options or {})
+        validate_seed(seed, self.num_envs)
+        options = validate_options(options, ("from_rest", "reset_mask"))
         mask = options.pop("reset_mask", None)
         if mask is None:
             mask = self._all_true
         else:
-            mask = np.asarray(mask, dtype=bool)
-            if mask.shape != (self.num_envs,) or not mask.any():
+            mask = np.asarray(mask)
+            if mask.dtype != bool or mask.shape != (self.num_envs,) or not mask.any():
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},) "
                                  "with at least one True")
         if isinstance(seed, (int, np.integer)):
