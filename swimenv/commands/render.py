@@ -43,6 +43,15 @@ def run(args: argparse.Namespace) -> int:
         w, h = (int(x) for x in args.size.lower().split("x"))
     except ValueError:
         raise ValueError(f"--size must look like 480x360, got {args.size!r}") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise ValueError(f"--size must be WxH with 16 <= W, H <= 4096 pixels, got {args.size!r}")
+    if not str(args.out).lower().endswith(".gif"):
+        raise ValueError(f"--out must be a .gif file (an animation), got {args.out!r}")
+    if not (np.isfinite(args.fps) and np.isfinite(args.slowdown)):
+        raise ValueError("--fps and --slowdown must be finite")
+    if args.env not in gym.registry:
+        known = ", ".join(k for k in gym.registry if k.startswith("swimenv/"))
+        raise ValueError(f"unknown env id {args.env!r} (swimenv ids: {known})")
     kw = {"episode_seconds": args.seconds}
     for key, val in (("cost", args.cost), ("dynamics", args.dynamics), ("action_mode", args.action_mode)):
         if val is not None:

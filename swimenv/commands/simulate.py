@@ -51,12 +51,32 @@ def run(args: argparse.Namespace) -> int:
     posture = make_posture(args.posture, body, args.speed)
     chain = Chain(posture.body)
     n = chain.n
+    for name in ("speed", "omega", "amplitude", "wavenumber", "periods", "dt"):
+        v = getattr(args, name)
+        if v is not None and not np.isfinite(v):
+            raise ValueError(f"--{name} must be a finite number, got {v}")
+    if not args.dt > 0:
+        raise ValueError(f"--dt must be > 0 s, got {args.dt}")
+    if args.links > 100:
+        raise ValueError(f"--links must be <= 100, got {args.links}")
     if args.gait:
-        with open(args.gait) as fh:
-            g = json.load(fh)
-        omega = float(g["omega"])
         key = "theta_phasor" if args.mode == "enforced" else "torque_phasor"
-        phasor = np.array([complex(re, im) for re, im in g[key]])
+        try:
+            with open(args.gait) as fh:
+                g = json.load(fh)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--gait {args.gait}: not valid JSON ({exc})") from None
+        missing = [k for k in ("omega", key) if not isinstance(g, dict) or k not in g]
+        if missing:
+            raise ValueError(f"--gait {args.gait}: missing {', '.join(missing)} (expected the output of "
+                             "`swimenv solve --json`)")
+        try:
+            omega = float(g["omega"])
+            phasor = np.array([complex(float(re), float(im)) for re, im in g[key]])
+        except (TypeError, ValueError):
+            raise ValueError(f"--gait {args.gait}: {key} must be a list of [re, im] pairs and omega a number") from None
+        if not np.all(np.isfinite(phasor)):
+            raise ValueError(f"--gait {args.gait}: {key} has non-finite entries")
     else:
         omega = float(args.omega)
         amp = args.amplitude if args.amplitude is not None else (0.3 if args.mode == "enforced" else 2e-5)

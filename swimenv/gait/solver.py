@@ -1043,6 +1043,15 @@ def solve_gait(model, cost: str | Cost, *, amplitude_bound: float | None = 10.0,
             f"the optimum lies at the edge of the swept range omega in [{omega_range[0]:g}, {omega_range[1]:g}] "
             f"rad/s (omega = {p.omega:.4g}); widen omega_range or bound the amplitude")
     res = _finish(bm, prob, p, eps, lam_g, sol.grid.omega, amplitude_bound, time.perf_counter() - t0)
+    if not res.mean_cost > 0:
+        # Every Table I cost is >= 0 for a gait that swims (the fluid dissipates power, the others
+        # are squares), so a mean cost <= 0 is a numerical breakdown, not an optimum: with large
+        # amplitude bounds the Pareto weight 1 - beta falls to ~1e-6 and the optimum's cost is lost
+        # in rounding (power: -1.4 mW at a bound of 1e3 rad^2, -1.05 W at 1e12; +0.99 mW at 10).
+        raise GaitError(
+            f"the solver broke down at amplitude bound {amplitude_bound} rad^2: its optimum has mean {cost.name} "
+            f"cost {res.mean_cost:.3g} <= 0, impossible for a swimming gait; use a smaller amplitude bound "
+            "(the paper's is 10 rad^2)")
     if use_cache:
         _CACHE[key] = res
         while len(_CACHE) > _CACHE_MAX:

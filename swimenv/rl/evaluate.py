@@ -382,6 +382,11 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
         env_id = env_id or info.get("env_id")
         if env_id is None:
             raise ValueError(f"--env is required: no run.json next to {model_path}")
+        trained = info.get("env_kwargs", {}).get("action_mode")
+        if "action_mode" in overrides and trained is not None and overrides["action_mode"] != trained:
+            raise ValueError(f"policy {model_path} was trained with action_mode={trained!r} (mode "
+                             f"{info.get('mode')!r}); it cannot act with action_mode={overrides['action_mode']!r} "
+                             "(--mode applies to the expert; drop it for a trained policy)")
         env_kwargs = {**info.get("env_kwargs", {}), **overrides}
         mode = info.get("mode", "torque")
         agent = load_sb3_model(model_path, info.get("algo", "ppo"))
@@ -397,6 +402,10 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
     core = _core(venv)
     dt = float(core.dt) if core is not None else 1.0
     target = float(core.cfg.target_speed) if core is not None else float("nan")
+    if core is not None and int(round(transient / dt)) > core.max_steps - 2:
+        venv.close()
+        raise ValueError(f"--transient {transient:g} s leaves no window in the {core.max_steps * dt:g} s episode: "
+                         f"use a transient below {(core.max_steps - 2) * dt:g} s or a longer episode_seconds")
     traces = run_episodes(agent, venv, raw_obs_fn=raw_fn, deterministic=deterministic)
     venv.close()
     eps = [episode_metrics(tr, dt, target, transient) for tr in traces]
