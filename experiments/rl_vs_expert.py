@@ -2,7 +2,8 @@
 
 Single file, CleanRL style: one :class:`Config`, every setting a command-line flag.
 
-    python experiments/rl_vs_expert.py --quick       # < 10 min on 2 cores (README / CI smoke)
+    python experiments/rl_vs_expert.py --quick       # < 10 min on 2 cores (README / CI smoke),
+                                                     # a status line at least every 8 s
     python experiments/rl_vs_expert.py               # the full run (resumable; see below)
     python experiments/rl_vs_expert.py --report-only # tables and plots from what is finished
 
@@ -23,7 +24,10 @@ training resumes from its last checkpoint (kill the script at any time and start
 evaluation measured with another integrator step than the env's current default (``rk4_step``)
 is redone, without retraining.
 
-Outputs in ``out`` (``experiments/results``, or ``experiments/results/quick`` for ``--quick``):
+Outputs in ``out`` (``experiments/results``, or for ``--quick`` the untracked
+``experiments/results/quick-latest``, so that a quick run overwrites no committed file; the
+committed ``experiments/results/quick`` is an example of its output, made with
+``--quick --out experiments/results/quick``):
 ``rl_vs_expert.json`` / ``.csv`` / ``.md`` (the table), ``learning_curves.png`` (eval v_x and mean
 cost vs steps, the experts' levels as lines), ``gaits.png`` (amplitude and phase of the joint
 angles along the body, learned vs expert, like the paper's Fig. 3), ``speed_traces.png``
@@ -39,6 +43,7 @@ import math
 import os
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -58,7 +63,7 @@ class Config:
     """All settings of the experiment (each is a ``--flag``)."""
 
     quick: bool = False
-    """small budget, one seed: a < 10 min smoke run into out/quick"""
+    """small budget, one seed: a < 10 min smoke run into results/quick-latest (untracked)"""
     seeds: tuple[int, ...] = (0, 1, 2)
     timesteps: int = 2_000_000
     """env steps per training of the Jellyfish / power cells (the three agents)"""
@@ -92,8 +97,8 @@ class Config:
             self.save_freq = min(self.save_freq, 20_000)
             self.eval_episodes = min(self.eval_episodes, 4)
             self.eval_episodes_curve = min(self.eval_episodes_curve, 2)
-            if self.out == str(HERE / "results"):
-                self.out = str(HERE / "results" / "quick")
+            if self.out == str(HERE / "results"):  # untracked: the committed results/quick/ stays as the example
+                self.out = str(HERE / "results" / "quick-latest")
             if self.runs == str(HERE / "runs"):
                 self.runs = str(HERE / "runs" / "quick")
         return self
@@ -226,12 +231,20 @@ def run_job(job: dict) -> None:
         print(f"[{job['env_id']} {job['cost']} {job['dynamics']} {job['mode']} seed {job['seed']}] re-evaluated "
               f"in {time.perf_counter() - t0:.0f} s", flush=True)
         return
-    from swimenv.rl.train import train
+    from swimenv.rl.train import TrainingInterrupted, train
 
-    res = train(job["env_id"], mode=job["mode"], cost=job["cost"], dynamics=job["dynamics"],
-                timesteps=job["timesteps"], seed=job["seed"], out=d, resume=True,
-                n_envs=job["n_envs"] or None, config=job["config"] or None, eval_freq=job["eval_freq"],
-                save_freq=job["save_freq"], n_eval_episodes=job["eval_episodes_curve"], progress_bar=False)
+    def progress(steps: int, total: int) -> None:  # read by the scheduler's heartbeat
+        print(f"{PROGRESS} {steps} {total}", flush=True)
+
+    try:
+        res = train(job["env_id"], mode=job["mode"], cost=job["cost"], dynamics=job["dynamics"],
+                    timesteps=job["timesteps"], seed=job["seed"], out=d, resume=True,
+                    n_envs=job["n_envs"] or None, config=job["config"] or None, eval_freq=job["eval_freq"],
+                    save_freq=job["save_freq"], n_eval_episodes=job["eval_episodes_curve"], progress_bar=False,
+                    progress=progress)
+    except TrainingInterrupted as exc:  # Ctrl-C / SIGTERM: checkpointed at the end of the rollout
+        print(f"{_label(job)} {exc}", flush=True)
+        sys.exit(128 + exc.signum)
     print(f"[{job['env_id']} {job['cost']} {job['dynamics']} {job['mode']} seed {job['seed']}] trained "
           f"{res.num_timesteps} steps in {res.total_seconds / 60:.1f} min ({res.steps_per_second:.0f} steps/s "
           f"this session)", flush=True)
@@ -292,14 +305,63 @@ def expert_job(cfg: Config, group) -> dict:
             "cost": cost, "dynamics": dyn, "episodes": cfg.eval_episodes}
 
 
+PROGRESS = "@progress"  # a training job's progress lines on its stdout: "@progress <steps> <total>"
+HEARTBEAT_SECONDS = 8.0  # a status line at least this often while jobs run
+
+
+def _label(job: dict) -> str:
+    parts = [job["env_id"].split("/")[-1], job["cost"], job["dynamics"]]
+    if job["kind"] != "expert":
+        parts += [job["mode"], f"seed {job['seed']}"]
+    return "[" + " ".join(parts) + "]"
+
+
 class Scheduler:
-    """Runs jobs as subprocesses, at most ``parallel`` at once."""
+    """Runs jobs as subprocesses, at most ``parallel`` at once, and prints a status line (what
+    runs, how far each training is) at least every :data:`HEARTBEAT_SECONDS`."""
 
     def __init__(self, parallel: int, log: Path) -> None:
         self.parallel = max(1, parallel)
         self.running: list[tuple[subprocess.Popen, dict, float]] = []
         self.log = log
         self.failed: list[dict] = []
+        self.done = 0
+        self.t0 = time.time()
+        self._beat = time.time()
+        self._progress: dict[int, tuple[int, int]] = {}
+        self._lock = threading.Lock()
+
+    def _reader(self, proc: subprocess.Popen, job: dict) -> None:
+        """The job's stdout: progress lines are kept for the heartbeat, the others printed at once."""
+        for line in proc.stdout:
+            line = line.rstrip("\n")
+            if line.startswith(PROGRESS):
+                try:
+                    steps, total = (int(x) for x in line.split()[1:3])
+                except ValueError:
+                    continue
+                with self._lock:
+                    self._progress[proc.pid] = (steps, total)
+            elif line.strip():
+                print(line, flush=True)
+
+    def heartbeat(self, force: bool = False) -> None:
+        now = time.time()
+        if not self.running or (not force and now - self._beat < HEARTBEAT_SECONDS):
+            return
+        self._beat = now
+        parts = []
+        with self._lock:
+            for proc, job, t0, _ in self.running:
+                if job["kind"] == "train" and proc.pid in self._progress:
+                    steps, total = self._progress[proc.pid]
+                    what = f"{steps:,}/{total:,} steps"
+                elif job["kind"] == "train":
+                    what = "starting"
+                else:
+                    what = "evaluating"
+                parts.append(f"{_label(job)} {what} ({now - t0:.0f} s)")
+        print(f"{(now - self.t0) / 60:5.1f} min | {self.done} job(s) done, running: " + "; ".join(parts), flush=True)
 
     def submit(self, job: dict) -> None:
         while len(self.running) >= self.parallel:
@@ -309,22 +371,26 @@ class Scheduler:
         Path(job["dir"]).mkdir(parents=True, exist_ok=True)
         with open(Path(job["dir"]) / "job.log", "a") as logf:  # the child keeps its own handle
             proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--_job", json.dumps(job)],
-                                    cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=logf, text=True)
-        self.running.append((proc, job, time.time()))
+                                    cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=logf, text=True, bufsize=1)
+        reader = threading.Thread(target=self._reader, args=(proc, job), daemon=True)
+        reader.start()
+        self.running.append((proc, job, time.time(), reader))
 
     def poll(self) -> None:
         still = []
-        for proc, job, t0 in self.running:
+        for entry in self.running:
+            proc, job, t0, reader = entry
             if proc.poll() is None:
-                still.append((proc, job, t0))
+                still.append(entry)
                 continue
-            out = proc.stdout.read() if proc.stdout else ""
-            if out:
-                print(out.strip(), flush=True)
+            reader.join(timeout=5)
+            self.done += 1
             if proc.returncode != 0:
                 self.failed.append(job)
-                print(f"job failed (exit {proc.returncode}), see {Path(job['dir']) / 'job.log'}", flush=True)
+                print(f"{_label(job)} job failed (exit {proc.returncode}), see {Path(job['dir']) / 'job.log'}",
+                      flush=True)
         self.running = still
+        self.heartbeat()
 
     def wait(self) -> None:
         while self.running:

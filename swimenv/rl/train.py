@@ -430,7 +430,8 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
           env_overrides: dict | None = None, hyper_overrides: dict | None = None,
           eval_freq: int | None = None, save_freq: int | None = None, save_seconds: float = SAVE_SECONDS,
           n_eval_episodes: int | None = None, transient: float | None = None, progress_bar: bool = False,
-          verbose: int = 0, device: str = "cpu", log: Callable[[str], None] | None = None) -> TrainResult:
+          verbose: int = 0, device: str = "cpu", log: Callable[[str], None] | None = None,
+          progress: Callable[[int, int], None] | None = None, progress_seconds: float = 2.0) -> TrainResult:
     """Train (or resume) one agent; see the module docstring for the outputs.
 
     :param env_id: Gymnasium id (``swimenv/Jellyfish-v0`` ...).
@@ -443,6 +444,8 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     :param save_freq: checkpoint at the first rollout boundary N env steps after the last (None: the entry's).
     :param save_seconds: ... or this many seconds of wall time after it (default 300).
     :param log: where the one-line notes go (resume source, fallbacks); default stderr.
+    :param progress: called as ``progress(num_timesteps, n_timesteps)`` at most every
+        ``progress_seconds`` of wall time while learning (progress lines of a caller).
     :raises RunExistsError: OUT holds a run and ``resume`` is False.
     :raises RecordError: a record in OUT cannot be read (the message names it and the fix).
     :raises TrainingInterrupted: SIGTERM / SIGINT: checkpointed at the end of the rollout, stopped.
@@ -635,6 +638,8 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
                   dt=float(core.dt) if core is not None else 1.0, transient=transient, n_joints=n_joints)
     ev.best_mean_reward = best
     cbs = [ckpt, ev]
+    if progress is not None:
+        cbs.append(_progress_callback(progress, hp.n_timesteps, progress_seconds))
     if progress_bar:
         cbs.append(ProgressBarCallback())
     start_steps = int(model.num_timesteps)
@@ -665,6 +670,24 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     venv.close()
     eval_venv.close()
     return res
+
+
+def _progress_callback(fn: Callable[[int, int], None], total: int, every: float):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Progress(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self._last = -math.inf
+
+        def _on_step(self) -> bool:
+            now = time.perf_counter()
+            if now - self._last >= every:
+                self._last = now
+                fn(int(self.num_timesteps), int(total))
+            return True
+
+    return Progress()
 
 
 def _core_of_venv(venv):
