@@ -100,3 +100,19 @@ def test_help_states_each_default_once():
 @pytest.mark.parametrize("argv", [["simulate", "--links", "1000"], ["simulate", "--omega", "inf"]])
 def test_more_bad_numbers(capsys, argv):
     _refused(capsys, argv, argv[1])
+
+
+def test_readme_table2_excerpt_is_the_commands_output(capsys):
+    """The README's `swimenv table2` excerpt is the real output (the solve-time column aside)."""
+    text = (REPO / "README.md").read_text()
+    i = text.index("## Table II")
+    excerpt = text[text.index("```\n", i) + 4: text.index("```", text.index("```\n", i) + 4)].rstrip("\n")
+    assert main(["table2"]) == 0
+    out = capsys.readouterr().out.rstrip("\n")
+
+    def strip_time(block: str) -> list[str]:
+        lines = block.splitlines()
+        return [re.sub(r"\s+[0-9.]+$", "", ln) if re.match(r"^(power|bending_rate|torque_rate) .*(True|False)\s+[0-9.]+$", ln)
+                else ln for ln in lines]
+
+    assert strip_time(excerpt) == strip_time(out)
