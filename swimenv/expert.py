@@ -19,6 +19,14 @@ the expert and a trained agent alike. The expert reads only the observation (it 
 the link angles from the joint angles and the heading) and keeps its own clock, reset by
 ``episode_start``.
 
+The *optimal* expert (``gait="optimal"``) tracks instead the least-cost periodic gait of the env's own
+dynamics under the env's own rules (:func:`swimenv.gait.nonlinear.solve_nonlinear_gait`: eq. (1) on
+the nonlinear env, eq. (3) on the bilinear one; the env's ``joint_limit`` and ``contact_clearance``):
+theta*(t) = eta + s(t) (theta_opt(t) - eta), the K-harmonic joint angles with the periodic rotation
+of the whole body. Its feedforward is the inverse dynamics along theta* shifted to the measured
+heading, at the measured velocity (the nonlinear model is rotation invariant, so this is the
+optimiser's torque on the periodic orbit), plus the same PD. The optimum is cached per process.
+
 The *speed-matched* expert (``matched=True``) scales the gait amplitude by one scalar, found
 by root-finding the enforced-gait speed of the env's body (eq. 1 for the nonlinear env, eq. 3
 for the bilinear one), so that the body swims at the target speed (the paper's gait makes only
@@ -33,10 +41,132 @@ import numpy as np
 
 from swimenv.expert_core import GaitReference, SpeedUnreachableError, feedforward_torque, speed_matched_scale
 
-__all__ = ["ExpertPolicy", "GaitReference", "SpeedUnreachableError", "DEFAULT_KP", "DEFAULT_KD"]
+__all__ = ["ExpertPolicy", "GaitReference", "OptimalGaitReference", "SpeedUnreachableError", "DEFAULT_KP",
+           "DEFAULT_KD", "optimal_gait_of", "EXPERT_OPTIMAL_STARTS"]
 
 DEFAULT_KP = 3e-5  # N m / rad
 DEFAULT_KD = 9e-8  # N m s / rad
+# the optimiser's starts for the expert: every default start ends at the same gait for the three costs
+# (experiments/nonlinear_optimum.py), so one start keeps the expert's set-up short
+EXPERT_OPTIMAL_STARTS = ("frequency-scaled",)
+OPTIMAL_MARGIN = 0.05  # the expert's safety margin on the rules (optimal_gait_of), rad and relative
+STEER_TAU = 0.25  # s, time constant of the optimal expert's heading loop
+STEER_RATE = 0.3  # rad/s, largest turning rate it commands
+STEER_SHARE = 0.03  # largest phasor change of the heading loop, relative to the stroke
+
+
+def _turning_direction(gait, core) -> np.ndarray | None:
+    """Joint-phasor change (K, l) per unit mean turning rate (rad/s), of least norm: grad rho / |grad rho|^2,
+    with grad rho the adjoint gradient of the periodic solution's mean turning rate at the gait."""
+    from swimenv.gait.periodic import PeriodicProblem
+
+    m = core.model
+    prob = PeriodicProblem(m.chain, m.posture.eta, core.cfg.cost, harmonics=gait.harmonics, points=gait.tau.size)
+    p = prob.join(gait.joint_phasors, gait.omega)
+    x, lu = prob.solve(p)
+    _, grads = prob.functionals(p, x, lu)
+    g = grads["rho"][:-1]
+    Kl = gait.harmonics * prob.l
+    if not np.linalg.norm(g) > 1e-6:  # (rad/s per rad) e.g. one harmonic on the straight chain: rho = 0 identically
+        return None
+    d = g / float(g @ g)
+    return (d[:Kl] + 1j * d[Kl:]).reshape(gait.harmonics, prob.l)
+
+
+def optimal_gait_of(core, margin: float = 0.0, **kwargs):
+    """The least-cost periodic gait of an env core's dynamics, cost, target speed and rules (cached).
+
+    :param core: a :class:`~swimenv.envs.core.SwimmerCore`.
+    :param margin: tighten the rules by this much: joint limit - margin (rad), clearance x (1 + margin).
+    :param kwargs: passed to :func:`~swimenv.gait.nonlinear.solve_nonlinear_gait` (e.g. ``harmonics``).
+    """
+    from swimenv.gait.nonlinear import solve_nonlinear_gait
+    from swimenv.model.contact import TaskRules
+
+    cfg = core.cfg
+    rules = getattr(cfg, "rules", None)
+    if rules is None:
+        rules = TaskRules(joint_limit=min(float(cfg.joint_limit), float(np.pi)),
+                          contact_clearance=getattr(cfg, "contact_clearance", None))
+    if margin:
+        # the optimum sits on the clearance rule; tracking it with a PD leaves errors of ~1e-3 rad, so
+        # the expert's gait keeps a small margin or the env's self-contact rule would end its episode
+        body = core.model.posture.body
+        rules = TaskRules(joint_limit=rules.joint_limit - margin,
+                          contact_clearance=rules.clearance_for(body) * (1.0 + margin))
+    kw = {"starts": EXPERT_OPTIMAL_STARTS, **kwargs}
+    return solve_nonlinear_gait(core.model.posture, cfg.cost, target_speed=cfg.target_speed, dynamics=cfg.dynamics,
+                                rules=rules, **kw)
+
+
+class OptimalGaitReference:
+    """theta*(t) = eta + s(t) (theta_opt(t) - eta) for a :class:`~swimenv.gait.nonlinear.NonlinearGait`,
+    with the start-up ramp s(t) of :class:`GaitReference`.
+
+    :param gait: the optimiser's result; :param ramp_periods: ramp length in periods.
+    """
+
+    def __init__(self, gait, ramp_periods: float = 1.0) -> None:
+        from swimenv.gait.periodic import reconstruction_matrix
+
+        self.gait = gait
+        self.eta = np.asarray(gait.eta, dtype=float)
+        self.omega = float(gait.omega)
+        self.ramp_periods = float(ramp_periods)
+        self.P_phi = reconstruction_matrix(self.eta.shape[0])
+
+    def heading(self, t) -> np.ndarray:
+        """The reference's heading (mean of theta* - eta) at times t, (N,)."""
+        return np.mean(self.at(t)[0] - self.eta, axis=1)
+
+    def steered(self, t, dphasors: np.ndarray | None):
+        """(theta*, theta*_dot, theta*_ddot) with joint phasors changed by dphasors (N, K, l) (held constant)."""
+        th, dth, ddth = self.at(t)
+        if dphasors is None:
+            return th, dth, ddth
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.arange(1, dphasors.shape[1] + 1)
+        e = np.exp(1j * self.omega * np.outer(t, k))  # (N, K)
+        dphi = np.real(np.einsum("nk,nkl->nl", e, dphasors))
+        ddphi = np.real(np.einsum("nk,nkl->nl", 1j * k * self.omega * e, dphasors))
+        dddphi = np.real(np.einsum("nk,nkl->nl", -(k * self.omega) ** 2 * e, dphasors))
+        P = self.P_phi
+        return th + dphi @ P.T, dth + ddphi @ P.T, ddth + dddphi @ P.T
+
+    @property
+    def period(self) -> float:
+        return 2 * np.pi / self.omega
+
+    def at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(theta*, theta*_dot, theta*_ddot) at times t (N,), each (N, n)."""
+        from swimenv.expert_core import _smootherstep
+
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        g = self.gait
+        d0, d1, d2 = g.theta(t) - self.eta, g.dtheta(t), g.ddtheta(t)
+        if self.ramp_periods > 0:
+            tr = self.ramp_periods * self.period
+            s, ds, dds = _smootherstep(t / tr)
+            s, ds, dds = s[:, None], ds[:, None] / tr, dds[:, None] / tr**2
+            return self.eta + s * d0, ds * d0 + s * d1, dds * d0 + 2 * ds * d1 + s * d2
+        return self.eta + d0, d1, d2
+
+    def feedforward(self, model, t, theta, v, dphasors: np.ndarray | None = None) -> np.ndarray:
+        """Joint torques (N, l): the inverse dynamics of ``model`` (a Chain, eq. 1, or a BilinearModel,
+        eq. 3) along theta*(t) (steered by ``dphasors``) turned to the measured heading of ``theta`` (N, n),
+        at velocity v (N, 2)."""
+        from swimenv.model.bilinear import BilinearModel
+
+        th, dth, ddth = self.steered(t, dphasors)
+        v = np.atleast_2d(v)
+        shift = np.mean(np.atleast_2d(theta) - th, axis=1, keepdims=True)
+        th = th + shift
+        if isinstance(model, BilinearModel):
+            vt = th - model.eta
+            tau = ddth @ model.J.T + dth @ model.D.T + vt @ model.K.T + np.einsum("inm,bm,bi->bn", model.Lam, vt, v)
+            return tau @ model.chain.B_act_pinv.T
+        _, u = model.inverse_dynamics(th, dth, ddth, v)
+        return u
 
 
 def _core_of(env) -> Any:
@@ -71,14 +201,23 @@ class ExpertPolicy:
         U posture's power and torque-rate gaits the nonlinear body peaks near -87 mm/s), use the
         fastest scale instead of raising :class:`SpeedUnreachableError`; ``reached_target`` then
         is False.
+    :param gait: ``"paper"`` (the bilinear optimum of Theorem 1, default) or ``"optimal"`` (the
+        least-cost periodic gait of the env's dynamics under the env's rules; ``matched`` and ``scale``
+        do not apply).
+    :param optimal_kwargs: extra arguments of :func:`optimal_gait_of` (e.g. ``{"harmonics": 3}``).
     """
 
     def __init__(self, core, *, matched: bool = False, kp: float = DEFAULT_KP, kd: float = DEFAULT_KD,
                  ramp_periods: float = 1.0, scale: float | None = None, best_effort: bool = False,
-                 feedforward: bool = True) -> None:
+                 feedforward: bool = True, gait: str = "paper", optimal_kwargs: dict | None = None) -> None:
         for name, val in (("kp", kp), ("kd", kd), ("ramp_periods", ramp_periods)):
             if not (np.isfinite(val) and val >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
+        if gait not in ("paper", "optimal"):
+            raise ValueError(f"gait must be 'paper' or 'optimal', got {gait!r}")
+        if gait == "optimal" and (matched or scale is not None):
+            raise ValueError("gait='optimal' tracks the optimiser's gait at the target speed: matched and scale do not apply")
+        self.gait = gait
         m = core.model
         if m.gait is None:
             raise ValueError("the env was built without a gait solution (explicit c_ref/gait_omega/torque_limit); "
@@ -105,8 +244,16 @@ class ExpertPolicy:
                         raise
                     scale, self.reached_target = exc.best_scale, False
         self.scale = float(scale)
-        self.ref = GaitReference(m.posture.eta.copy(), np.asarray(gait.theta_phasor, dtype=complex),
-                                 float(gait.omega), self.scale, float(ramp_periods))
+        if self.gait == "optimal":
+            self.optimal = optimal_gait_of(core, **{"margin": OPTIMAL_MARGIN, **(optimal_kwargs or {})})
+            self.ref = OptimalGaitReference(self.optimal, float(ramp_periods))
+            self.reached_target = True
+            self._turn = _turning_direction(self.optimal, core) if self.cfg.dynamics == "nonlinear" else None
+        else:
+            self.optimal = None
+            self._turn = None
+            self.ref = GaitReference(m.posture.eta.copy(), np.asarray(gait.theta_phasor, dtype=complex),
+                                     float(gait.omega), self.scale, float(ramp_periods))
         self.dt = float(self.cfg.control_dt)
         n = self.chain.n
         # reconstruct vartheta from phi - phi_eta (n-1 values) and the heading (mean of vartheta)
@@ -134,9 +281,37 @@ class ExpertPolicy:
     def torque(self, t: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Joint torques (N, l) of the tracking law at clock times t (N,) for full states."""
         B_a = self.chain.B_act
-        th_r, dth_r, _ = self.ref.at(t)
-        u_ff = feedforward_torque(self.model, self.ref, t + 0.5 * self.dt, v) if self.feedforward else 0.0
+        dph = self._steer(t, theta)
+        th_r, dth_r, _ = self._ref_at(t, dph)
+        u_ff = self._ff(t + 0.5 * self.dt, theta, v, dph) if self.feedforward else 0.0
         return u_ff + self.kp * ((th_r - theta) @ B_a) + self.kd * ((dth_r - dtheta) @ B_a)
+
+    def _ref_at(self, t, dph):
+        if self.optimal is not None:
+            return self.ref.steered(t, dph)
+        return self.ref.at(t)
+
+    def _ff(self, t, theta, v, dph=None):
+        if self.optimal is not None:
+            return self.ref.feedforward(self.model, t, theta, v, dph)
+        return feedforward_torque(self.model, self.ref, t, v)
+
+    def _steer(self, t, theta):
+        """Heading loop of the optimal expert (None otherwise): the body's rotation is free and an
+        asymmetric gait's start-up leaves a heading offset that costs speed along the target. A slow
+        P loop commands a turning rate rho_cmd = -(heading - heading*(t)) / STEER_TAU (bounded by
+        STEER_RATE) through the joint-phasor change of least norm that produces it, d rho / d phi_hat
+        (the optimiser's exact gradient); it vanishes on the periodic orbit."""
+        if self._turn is None:
+            return None
+        err = np.mean(theta - self.ref.eta, axis=1) - self.ref.heading(t)
+        rate = np.clip(-err / STEER_TAU, -STEER_RATE, STEER_RATE)
+        on = np.clip(t / self.ref.period - self.ref.ramp_periods, 0.0, 1.0)  # after the ramp, over one period
+        dph = (on * rate)[:, None, None] * self._turn[None]
+        # never change the stroke by more than STEER_SHARE of its size
+        size = np.linalg.norm(dph.reshape(dph.shape[0], -1), axis=1)
+        cap = STEER_SHARE * np.linalg.norm(self.optimal.joint_phasors)
+        return dph * np.minimum(1.0, cap / np.maximum(size, 1e-300))[:, None, None]
 
     def _state_from_obs(self, obs: np.ndarray):
         core = self.core
@@ -176,9 +351,10 @@ class ExpertPolicy:
         if self.cfg.action_mode == "torque":
             act = u / self.core.limits
         else:
-            th_r, dth_r, _ = self.ref.at(t + 0.5 * self.dt)
+            dph = self._steer(t, theta)
+            th_r, dth_r, _ = self._ref_at(t + 0.5 * self.dt, dph)
             B_a = self.chain.B_act
-            u_ff = feedforward_torque(self.model, self.ref, t + 0.5 * self.dt, v) if self.feedforward else 0.0
+            u_ff = self._ff(t + 0.5 * self.dt, theta, v, dph) if self.feedforward else 0.0
             kp, kd = self.cfg.servo_kp, self.cfg.servo_kd
             setpoint = th_r @ B_a + (u_ff + kd * (dth_r @ B_a)) / kp
             act = (setpoint - self.core.phi_eta_a) / self.core.servo_range

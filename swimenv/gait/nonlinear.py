@@ -41,7 +41,7 @@ from swimenv.costs import Cost, get_cost
 from swimenv.gait.lemma import GaitError
 from swimenv.gait.periodic import DYNAMICS, PeriodicProblem, PeriodicSolveError, reconstruction_matrix
 from swimenv.model.chain import Chain
-from swimenv.model.contact import TaskRules, non_adjacent_pairs, segment_distances
+from swimenv.model.contact import TaskRules, _closest, non_adjacent_pairs, segment_distances
 
 __all__ = ["NonlinearGait", "StartResult", "UnreachableTargetError", "solve_nonlinear_gait", "profile_similarity",
            "KKT_TOLERANCE", "DEFAULT_STARTS", "clear_nonlinear_cache"]
@@ -344,27 +344,26 @@ class _Programme:
             dmin = sd.d[ig, ar].copy()
             tstar = self.tau_g[ig].copy()
             s_, t_ = sd.s[ig, ar].copy(), sd.t[ig, ar].copy()
-            near = np.flatnonzero(dmin < self.clearance + 2.0 * lmean)
+            near = np.flatnonzero(dmin < self.clearance + 0.5 * lmean)
             if near.size:  # bracketing search of each near pair's distance over [tau_g - h, tau_g + h]
                 lo, hi = tstar[near] - h, tstar[near] + h
                 q = 9
                 frac = np.linspace(0.0, 1.0, q)
-                rows = np.arange(near.size)
-                for _ in range(14):  # the bracket shrinks 4x a round
+                pi_, pj = sd.pairs[near, 0], sd.pairs[near, 1]
+                for _ in range(10):  # the bracket shrinks 4x a round: 2h / 4^10 ~ 1e-7 rad
                     tt = lo[:, None] + (hi - lo)[:, None] * frac[None, :]  # (m, q)
-                    sdn = segment_distances(self.chain, self._theta_at(ph, tt.reshape(-1)))
-                    dd = sdn.d.reshape(near.size, q, -1)[rows, :, near]  # (m, q)
+                    dd = self._pair_distance(ph, tt, pi_, pj)[0]
                     j = np.clip(np.argmin(dd, axis=1), 1, q - 2)
+                    rows = np.arange(near.size)
                     lo, hi = tt[rows, j - 1], tt[rows, j + 1]
                 tm = 0.5 * (lo + hi)
-                sdn = segment_distances(self.chain, self._theta_at(ph, tm))
-                dm = sdn.d[rows, near]
+                dm, sm, tm_ = (a[:, 0] for a in self._pair_distance(ph, tm[:, None], pi_, pj))
                 better = dm < dmin[near]
                 sel = near[better]
                 dmin[sel] = dm[better]
                 tstar[sel] = tm[better]
-                s_[sel] = sdn.s[rows[better], sel]
-                t_[sel] = sdn.t[rows[better], sel]
+                s_[sel] = sm[better]
+                t_[sel] = tm_[better]
             vals.append((dmin - self.clearance) / lmean)
             if gradient:
                 Gc = self._clearance_grad(self._theta_at(ph, tstar), s_, t_, sd.pairs, tstar) / lmean
@@ -372,6 +371,21 @@ class _Programme:
         if not gradient:
             return np.concatenate(vals), None
         return np.concatenate(vals), np.concatenate(grads, axis=0)
+
+    def _pair_distance(self, ph, tt, pi_, pj):
+        """Distance (and closest-point parameters) of link pi_[a] to link pj[a] at the phases tt[a, :]."""
+        m, q = tt.shape
+        theta = self._theta_at(ph, tt.reshape(-1))  # (m q, n)
+        xs, ys = self.chain.joint_positions(theta)
+        xs, ys = xs.reshape(m, q, -1), ys.reshape(m, q, -1)
+        i, j = pi_[:, None], pj[:, None]
+        r = np.arange(m)[:, None]
+        c = np.arange(q)[None, :]
+        p0x, p0y = xs[r, c, i], ys[r, c, i]
+        d1x, d1y = xs[r, c, i + 1] - p0x, ys[r, c, i + 1] - p0y
+        q0x, q0y = xs[r, c, j], ys[r, c, j]
+        d2x, d2y = xs[r, c, j + 1] - q0x, ys[r, c, j + 1] - q0y
+        return _closest(p0x, p0y, d1x, d1y, q0x, q0y, d2x, d2y)
 
     def _clearance_grad(self, theta, s, t, pairs, tstar):
         """d(distance)/dp for each pair at its closest instant (envelope theorem)."""
@@ -389,7 +403,8 @@ class _Programme:
         dx = np.sum(coef * c, axis=1)
         dy = np.sum(coef * sn, axis=1)
         d = np.hypot(dx, dy)
-        ux, uy = dx / d, dy / d
+        dsafe = np.where(d > 0, d, 1.0)  # crossing segments (d = 0): no direction, zero gradient
+        ux, uy = np.where(d > 0, dx / dsafe, 0.0), np.where(d > 0, dy / dsafe, 0.0)
         gth = coef * (ux[:, None] * (-sn) + uy[:, None] * c)  # (P, n): d d / d theta_q
         gphi = gth @ self.P_phi  # (P, l)
         G = np.zeros((Pn, prob.n_params))
@@ -400,9 +415,16 @@ class _Programme:
             G[:, K * l + k * l:K * l + (k + 1) * l] = -gphi * sk[:, k][:, None]
         return G
 
+    def _geometry_cached(self, p):
+        key = p.tobytes()
+        if getattr(self, "_geo_key", None) != key:
+            self._geo = self.geometry(p, gradient=True)
+            self._geo_key = key
+        return self._geo
+
     def ineq(self, z):
         p = self.p_of(z)
-        g, _ = self.geometry(p, gradient=False)
+        g, _ = self._geometry_cached(p)
         if self.bound is not None:
             v, _, _ = self.evaluate(z)
             g = np.concatenate([g, [(self.bound - v["amplitude"]) / self.bound]])
@@ -410,7 +432,7 @@ class _Programme:
 
     def dineq(self, z):
         p = self.p_of(z)
-        _, G = self.geometry(p, gradient=True)
+        _, G = self._geometry_cached(p)
         G = G @ self.T
         if self.bound is not None:
             _, gr, _ = self.evaluate(z)
@@ -552,13 +574,21 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
         cons = [{"type": "eq", "fun": prog.eq, "jac": prog.deq},
                 {"type": "ineq", "fun": prog.ineq, "jac": prog.dineq}]
         try:
-            res = minimize(prog.f, z0, jac=prog.df, constraints=cons, method="SLSQP",
-                           options={"maxiter": max_iter, "ftol": ftol})
+            # bounds keep SLSQP's trial points physical: a phasor component beyond 2 pi rad, or the
+            # frequency off the start's by more than x20, is never an optimum under a joint limit <= pi
+            nz = z0.size
+            lb = np.full(nz, -2 * np.pi)
+            ub = np.full(nz, 2 * np.pi)
+            lb[-1], ub[-1] = 0.05, 20.0
+            res = minimize(prog.f, np.clip(z0, lb, ub), jac=prog.df, constraints=cons, method="SLSQP",
+                           bounds=list(zip(lb, ub)), options={"maxiter": max_iter, "ftol": ftol})
             if _DEBUG:
                 print(name, res.message, res.nit, res.fun)
             z = res.x
             vals, _, x = prog.evaluate(z)
-        except PeriodicSolveError:
+        except PeriodicSolveError as exc:
+            if _DEBUG:
+                print(name, "failed:", exc)
             return None
         viol = float(max(np.max(np.abs(prog.eq(z))), max(0.0, -float(np.min(prog.ineq(z))))))
         return prog, z, vals, x, res, viol

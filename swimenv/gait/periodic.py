@@ -53,6 +53,7 @@ __all__ = ["DYNAMICS", "HarmonicShape", "PeriodicProblem", "PeriodicState", "Per
 DYNAMICS = ("nonlinear", "bilinear")
 _CS = 1e-30  # complex step
 _J2 = np.array([[0.0, -1.0], [1.0, 0.0]])
+_STALL_OK = 1e-8  # residual (relative to the drag scale) accepted when Newton can reduce it no further
 
 
 class PeriodicSolveError(GaitError):
@@ -370,15 +371,27 @@ class PeriodicProblem:
         sh = self.shape(p)
         omega = self.split(p)[1]
         x = self.initial_guess([-0.1, 0.0]) if x0 is None else np.array(x0, dtype=float)
+        F = self.residual(sh, omega, x)
         for it in range(max_iter):
-            F = self.residual(sh, omega, x)
             Jx = self.jacobian_x(sh, omega, x)
             lu = sla.lu_factor(Jx, check_finite=False)
             dx = sla.lu_solve(lu, F, check_finite=False)
-            x = x - dx
-            if not np.all(np.isfinite(x)):
-                raise PeriodicSolveError("Newton's method diverged (non-finite iterate)")
-            if np.max(np.abs(F)) < tol and it > 0:
+            if not np.all(np.isfinite(dx)):
+                raise PeriodicSolveError("Newton's method met a singular Jacobian")
+            nF = np.max(np.abs(F))
+            step = 1.0
+            for _ in range(12):  # backtracking: accept the first step that reduces max |F|
+                xn = x - step * dx
+                Fn = self.residual(sh, omega, xn)
+                if np.all(np.isfinite(Fn)) and np.max(np.abs(Fn)) < max(nF, tol):
+                    break
+                step *= 0.5
+            else:
+                if nF < _STALL_OK:  # rounding floor reached: converged as far as double precision allows
+                    break
+                raise PeriodicSolveError(f"Newton's method stalled at residual {nF:.3g}")
+            x, F = xn, Fn
+            if nF < tol:
                 break
         else:
             F = self.residual(sh, omega, x)

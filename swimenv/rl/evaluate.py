@@ -364,7 +364,7 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
     if not (np.isfinite(transient) and transient >= 0):
         raise ValueError(f"transient must be >= 0 s, got {transient}")
     overrides = dict(env_overrides or {})
-    if policy in ("expert", "expert-matched"):
+    if policy in ("expert", "expert-matched", "expert-optimal"):
         if env_id is None:
             raise ValueError("--env is required for the expert")
         from swimenv.expert import ExpertPolicy
@@ -373,7 +373,8 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
         venv = make_venv(env_id, episodes, seed, env_kwargs)
         # the speed-matched expert falls back to the fastest amplitude when the target is out of
         # reach (the U posture's power gait peaks near -87 mm/s); the summary says so
-        agent = ExpertPolicy.from_env(venv, matched=(policy == "expert-matched"), best_effort=True)
+        agent = (ExpertPolicy.from_env(venv, gait="optimal") if policy == "expert-optimal"  # the env's own optimum
+                 else ExpertPolicy.from_env(venv, matched=(policy == "expert-matched"), best_effort=True))
         raw_fn = None
         mode = env_kwargs.get("action_mode", "torque")
     else:
