@@ -36,8 +36,9 @@ __all__ = ["SwimmerConfig", "SwimmerModel", "SwimmerCore", "CoreProperties", "bu
 # dynamics), which a policy that jumps its set points excites; at 1 ms (lambda*h = -1.5) the power
 # of such a policy was wrong by up to a sign (benchmarks/servo_integration_study.py), at 0.25 ms
 # (lambda*h = -0.38) it agrees with 62.5 us to ~2%.
-DEFAULT_CONTROL_DT = {"torque": 1e-3, "servo": 5e-3}  # s
-MAX_RK4_STEP = {"torque": 1e-3, "servo": 2.5e-4}  # s
+# the gait mode (swimenv/envs/gait_mode.py) tracks its commanded gait with torques held over 1 ms
+DEFAULT_CONTROL_DT = {"torque": 1e-3, "servo": 5e-3, "gait": 1e-3}  # s
+MAX_RK4_STEP = {"torque": 1e-3, "servo": 2.5e-4, "gait": 1e-3}  # s
 # The dense batched solve is faster for small batches, the banded O(n) one from ~16 bodies on
 # (benchmarks/bench_env.py); both agree to rounding (~1e-14).
 FAST_SOLVE_MIN_BATCH = 16
@@ -52,7 +53,7 @@ FAST_SOLVE_MIN_BATCH = 16
 # swung by 24.5 mm/s under a 25 rad/s gait.
 SPEED_TAU_PERIODS = 6.0
 
-ACTION_MODES = ("torque", "servo")
+ACTION_MODES = ("torque", "servo", "gait")
 DYNAMICS = ("nonlinear", "bilinear")
 BACKENDS = ("numba", "numpy")
 
@@ -136,6 +137,9 @@ class SwimmerConfig:
     gait_omega: float | None = None
     contact_clearance: float | None = None
     speed_tau: float | None = None
+    gait_harmonics: int = 1
+    gait_amplitude: float | None = None
+    gait_omega_range: float = 4.0
     backend: str | None = None
 
     def __post_init__(self) -> None:
@@ -254,6 +258,22 @@ class SwimmerConfig:
                                                                            and 1e-4 <= float(tau) <= 1e3):
                 raise ValueError(f"speed_tau must be a time constant in [1e-4, 1e3] s or None, got {tau!r}")
             s("speed_tau", float(tau))
+
+        # the per-stroke gait interface (action_mode="gait", swimenv.envs.gait_mode)
+        k = self.gait_harmonics
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 8:
+            raise ValueError(f"gait_harmonics must be an integer in 1..8, got {k!r}")
+        s("gait_harmonics", int(k))
+        amp = self.joint_limit if self.gait_amplitude is None else self.gait_amplitude
+        if isinstance(amp, (bool, str)) or np.ndim(amp) != 0 or not (math.isfinite(float(amp))
+                                                                       and 0 < float(amp) <= 2 * math.pi):
+            raise ValueError(f"gait_amplitude must be a phasor bound in (0, 2 pi] rad or None (the joint limit), "
+                             f"got {self.gait_amplitude!r}")
+        s("gait_amplitude", float(amp))
+        fr = self.gait_omega_range
+        if isinstance(fr, (bool, str)) or np.ndim(fr) != 0 or not (math.isfinite(float(fr)) and 1 < float(fr) <= 100):
+            raise ValueError(f"gait_omega_range must be a factor in (1, 100], got {fr!r}")
+        s("gait_omega_range", float(fr))
 
         # the simulation backend (issue 9): the compiled control step whenever numba imports
         if self.backend is None:

@@ -8,7 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from swimenv.envs.core import CoreProperties, SwimmerConfig, SwimmerCore
+from swimenv.envs.core import CoreProperties, SwimmerConfig
+from swimenv.envs.gait_mode import make_core
 from swimenv.envs.render import RENDER_MODES, SwimmerRenderer
 
 __all__ = ["SwimmerEnv", "validate_actions"]
@@ -124,6 +125,20 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
       times the peak set-point offset an expert needs to produce the optimal gait,
       |phi* - phi_eta + (u_ff + kd phi*_dot)/kp| (``env.unwrapped.servo_range``, rad).
 
+    * ``action_mode="gait"``: one decision per gait period (:mod:`swimenv.envs.gait_mode`).
+      ``Box(-1, 1, (2 K l + 1,))``, K = ``gait_harmonics``: the next period's joint phasors
+      phi_hat_k,j = A (a[k, j] + i a[K + k, j]) (A = ``gait_amplitude``, default the joint limit) and
+      frequency omega = omega* ``gait_omega_range``^a[-1] (omega* the paper's optimum's, default range
+      omega*/4 .. 4 omega*). For 2 pi / omega (whole 1 ms control periods) the joints follow
+      phi_eta + sum_k Re[phi_hat_k e^{i k omega tau}], realised by a tracking layer that is part of
+      the interface, like the servo's PD: the expert's law (inverse-dynamics feedforward of the env's
+      model at the measured velocity and heading, plus joint PD, held over each 1 ms period and
+      clipped at the torque limits); the first decision after a reset ramps up smoothly. The reward
+      of a decision is the sum of its control periods' rewards (an episode's return is that of its
+      trajectory); ``info`` holds their means plus ``steps``, ``omega`` and ``clip_fraction``. Needs
+      every joint actuated. The paper's optimal gaits lie inside the action space; commanding the
+      paper's gait on the bilinear body gives the solver's speed and cost to 0.4% (tests/test_gait_mode.py).
+
     Out-of-range actions are clipped to [-1, 1]; a NaN or infinite action raises ``ValueError``.
 
     ## Observation Space
@@ -229,7 +244,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `dynamics`        | str           | `"nonlinear"` | `"nonlinear"`: eq. (1); `"bilinear"`: eq. (3), the model the optimal gait is optimal for (actual v in L_vartheta v) |
     | `n_links`         | int           | `18`          | number of links (leech totals divided evenly) |
     | `actuated`        | str / list    | `"all"`       | actuated joints: "all", "odd", "even", "1,5,9" (1-based) or 0-based indices |
-    | `action_mode`     | str           | `"torque"`    | `"torque"` or `"servo"` (see Action Space) |
+    | `action_mode`     | str           | `"torque"`    | `"torque"`, `"servo"` or `"gait"` (see Action Space) |
     | `control_dt`      | float         | 1e-3 / 5e-3   | control period (s), default 1 ms for torque, 5 ms for servo |
     | `substeps`        | int           | ceil(dt/h)    | RK4 steps per control period, h = 1 ms torque, 0.25 ms servo (1 and 20 at the default dt) |
     | `episode_seconds` | float         | `2.0`         | time limit (s) |
@@ -244,6 +259,9 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `joint_limit`, `max_rate`, `max_speed` | float | 0.9 pi, 500, 1 | divergence limits |
     | `contact_clearance` | float       | `None`        | self-contact rule (m): smallest distance of non-adjacent links; None = half a link length, 0 = off |
     | `speed_tau`       | float         | `None`        | time constant of the reward's speed average (s); None = 6 nominal gait periods |
+    | `gait_harmonics`  | int           | `1`           | gait mode: harmonics K per decision, 1..8 |
+    | `gait_amplitude`  | float         | `None`        | gait mode: bound A on each phasor component (rad), in (0, 2 pi]; None = `joint_limit` |
+    | `gait_omega_range` | float        | `4`           | gait mode: frequency range factor F, omega in [omega*/F, F omega*], F in (1, 100] |
     | `c_ref`, `gait_omega` | float     | `None`        | override the solver's optimal mean cost / frequency (with `torque_limit`, the solver is not called) |
     | `backend`         | str           | `None`        | `"numba"`: the compiled control step (:mod:`swimenv.model.compiled`, default when numba imports); `"numpy"`: the reference code; they agree to ~1e-11 |
     | `render_mode`     | str           | `None`        | `"rgb_array"` (and `"human"` where a display exists) |
@@ -299,7 +317,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.config = SwimmerConfig.from_kwargs(**kwargs)
-        self.core = SwimmerCore(self.config, 1)
+        self.core = make_core(self.config, 1)
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (self.core.l,), dtype=np.float32)
         hi = self.core.obs_high
@@ -338,9 +356,12 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
         c = self.core
         n = c.n
         v = c.y[0, 2 * n + 2:]
-        return {"cost_rate": 0.0, "v_x": float(v[0]), "v_y": float(v[1]), "power": 0.0, "positive_power": 0.0,
+        info = {"cost_rate": 0.0, "v_x": float(v[0]), "v_y": float(v[1]), "power": 0.0, "positive_power": 0.0,
                 "distance": 0.0, "heading": float(c.heading()[0]), "diverged": False, "self_contact": False,
                 "time": 0.0}
+        if hasattr(c, "reset_info_extra"):  # gait mode's keys
+            info.update({k: float(x[0]) for k, x in c.reset_info_extra().items()})
+        return info
 
     def step(self, action):
         if self._needs_reset:

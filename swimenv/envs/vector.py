@@ -25,7 +25,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from swimenv.envs.core import CoreProperties, SwimmerConfig, SwimmerCore
+from swimenv.envs.core import CoreProperties, SwimmerConfig
+from swimenv.envs.gait_mode import make_core
 from swimenv.envs.render import SwimmerRenderer
 from swimenv.envs.swimmer import validate_actions, validate_options, validate_seed
 
@@ -59,7 +60,7 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
         self.render_mode = render_mode
         self.num_envs = int(num_envs)
         self.config = SwimmerConfig.from_kwargs(**kwargs)
-        self.core = SwimmerCore(self.config, self.num_envs)
+        self.core = make_core(self.config, self.num_envs)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.core.l,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         hi = self.core.obs_high
@@ -123,6 +124,7 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
                 "positive_power": z.copy(), "distance": (c.y[:, 2 * n:2 * n + 2] - c.com0) @ c.direction,
                 "heading": c.heading(), "diverged": c.diverged.copy(), "self_contact": c.contact.copy(),
                 "time": c.t.copy()}
+        info.update(c.reset_info_extra() if hasattr(c, "reset_info_extra") else {})  # gait mode's keys
         return self._with_masks(info)
 
     def _with_masks(self, info: dict) -> dict:
