@@ -72,7 +72,7 @@ def _check_valid_steps(env, steps: int = 3) -> None:
         assert env.observation_space.contains(obs) and np.all(np.isfinite(obs))
         assert isinstance(r, float) and math.isfinite(r), r
         for k, v in info.items():
-            assert v is None or isinstance(v, (bool, str)) or math.isfinite(v) or (k == "cost_rate" and math.isnan(v)), (k, v)
+            assert v is None or isinstance(v, (bool, str)) or math.isfinite(v), (k, v)
         if term or trunc:
             break
 

@@ -11,8 +11,7 @@ import csv
 import json
 import os
 import signal
-import subprocess
-import sys
+import multiprocessing
 import time
 from pathlib import Path
 
@@ -21,9 +20,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from swimenv.rl.records import make_venv
 from swimenv.rl.train import train
 
-REPO = Path(__file__).resolve().parents[1]
 ENV = "swimenv/Jellyfish-v0"
 BUDGET = 20_000  # not a multiple of the 1024-step rollout: SB3 stops at the first rollout boundary past it
 EVAL_FREQ = 4096
@@ -32,15 +31,19 @@ ENV_KW = {"episode_seconds": 0.2}
 ROLLOUT = HYPER["n_envs"] * HYPER["n_steps"]
 
 
-def _cmd(out: Path) -> list[str]:
-    cmd = [sys.executable, "-m", "swimenv.cli", "train", "--env", ENV, "--mode", "torque", "--timesteps",
-           str(BUDGET), "--seed", "5", "--out", str(out), "--save-freq", str(ROLLOUT), "--eval-freq", str(EVAL_FREQ),
-           "--eval-episodes", "2", "--no-progress", "--resume"]
-    for k, v in ENV_KW.items():
-        cmd += ["--env-kwarg", f"{k}={json.dumps(v)}"]
-    for k, v in HYPER.items():
-        cmd += ["--hyper", f"{k}={v if isinstance(v, str) else json.dumps(v)}"]
-    return cmd
+def _train(out: Path, **kw):
+    return train(ENV, mode="torque", timesteps=BUDGET, seed=5, out=out, save_freq=ROLLOUT, eval_freq=EVAL_FREQ,
+                 n_eval_episodes=2, env_overrides=ENV_KW, hyper_overrides=dict(HYPER), resume=True, **kw)
+
+
+def _child(out: str) -> None:
+    """A training session in a forked process (killed with SIGKILL by the test)."""
+    code = 1
+    try:
+        _train(Path(out), log=lambda m: None)
+        code = 0
+    finally:
+        os._exit(code)  # never run the parent's (pytest's) exit handlers
 
 
 def _eval_steps(out: Path) -> list[int]:
@@ -58,46 +61,48 @@ def _monitor_steps(out: Path) -> int:
 
 
 def test_sigkill_at_random_points_then_resume_ends_like_an_uninterrupted_run(tmp_path):
-    # the uninterrupted reference, in this process
-    ref = tmp_path / "ref"
-    res_ref = train(ENV, mode="torque", timesteps=BUDGET, seed=5, out=ref, save_freq=ROLLOUT, eval_freq=EVAL_FREQ,
-                    n_eval_episodes=2, env_overrides=ENV_KW, hyper_overrides=dict(HYPER), log=lambda m: None)
-    expected = -(-BUDGET // ROLLOUT) * ROLLOUT
-    assert res_ref.num_timesteps == expected  # SB3 finishes the rollout that crosses the budget
+    # Sessions are forked from this process (imports and the env's model already loaded, so each
+    # starts in a fraction of a second) and killed with SIGKILL, which no handler can intercept.
+    import stable_baselines3  # noqa: F401  (imported before forking; no torch work happens here until the end)
 
+    make_venv(ENV, 1, 0, ENV_KW).close()  # warm the model cache (gait solve, compiled kernels)
+    ctx = multiprocessing.get_context("fork")
     out = tmp_path / "killed"
     rng = np.random.default_rng(20261216)  # random kill moments, reproducible choice
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
     kills, progress = 0, []
     for _ in range(12):
         if kills >= 5:
             break
         start = time.time()
-        proc = subprocess.Popen(_cmd(out), cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        proc = ctx.Process(target=_child, args=(str(out),))
+        proc.start()
         # wait until this session trains (it opens its own monitor file), then kill after a random delay
-        while time.time() - start < 60 and proc.poll() is None:
+        while time.time() - start < 60 and proc.is_alive():
             if any(f.stat().st_mtime >= start for f in (out / "monitor").glob("*.monitor.csv")):
                 break
-            time.sleep(0.02)
-        time.sleep(float(rng.uniform(0.0, 1.6)))
-        if proc.poll() is not None:  # finished (or failed) before the kill
-            err = proc.stderr.read().decode()
-            assert proc.returncode == 0, err[-800:]
+            time.sleep(0.01)
+        time.sleep(float(rng.uniform(0.2, 2.5)))
+        if not proc.is_alive():  # finished before the kill
+            assert proc.exitcode == 0
             break
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        proc.stderr.close()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.join()
         kills += 1
         latest = out / "checkpoints" / "latest.json"
         progress.append(json.loads(latest.read_text())["num_timesteps"] if latest.exists() else 0)
     assert kills >= 5, f"only {kills} kills before the run finished (checkpoints {progress})"
     assert progress[-1] > 0  # the kills did not all fall before the first checkpoint
-    # the last session, uninterrupted
-    done = subprocess.run(_cmd(out), cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr[-800:]
-    res = json.loads((out / "result.json").read_text())
-    assert res["num_timesteps"] == res_ref.num_timesteps
-    assert res["resumed"] and res["out_dir"] == "." and res["model_path"] == "model.zip"
+    print(f"kills: {kills}, checkpoint after each: {progress}")
+    # the last session, uninterrupted (here, then the reference: no fork after torch has worked)
+    res = _train(out, log=lambda m: None)
+    # the uninterrupted reference
+    ref = tmp_path / "ref"
+    res_ref = _train(ref, log=lambda m: None)
+    expected = -(-BUDGET // ROLLOUT) * ROLLOUT
+    assert res_ref.num_timesteps == expected  # SB3 finishes the rollout that crosses the budget
+    assert res.num_timesteps == res_ref.num_timesteps and res.resumed
+    rec = json.loads((out / "result.json").read_text())
+    assert rec["num_timesteps"] == expected and rec["out_dir"] == "." and rec["model_path"] == "model.zip"
     # the learning curve: one evaluation per EVAL_FREQ steps of the run, at the same steps as the
     # uninterrupted run (each at the first vector step past a multiple of EVAL_FREQ), none lost or doubled
     steps = _eval_steps(out)
@@ -112,8 +117,13 @@ def test_sigkill_at_random_points_then_resume_ends_like_an_uninterrupted_run(tmp
         rows = list(csv.DictReader(fh))
     top = max(rows, key=lambda r: float(r["mean_reward"]))
     assert best["num_timesteps"] == int(top["timesteps"])
-    # the monitor logs hold no discarded work: their episodes fit in the steps trained
-    assert _monitor_steps(out) <= res["num_timesteps"]
+    # the monitor logs hold the episodes of the work kept, and none of the work discarded: their
+    # steps fit in the steps trained, short only by the episodes unfinished when a session ended
+    # (at most n_envs x 200 steps per session; without the trimming the ~5 discarded partial
+    # rollouts, up to 1024 steps each, would be counted too)
+    sessions = len(list((out / "monitor").glob("*.monitor.csv")))
+    logged = _monitor_steps(out)
+    assert res.num_timesteps - sessions * HYPER["n_envs"] * 200 <= logged <= res.num_timesteps
     # no record holds an absolute path
     for rec in [out / "result.json", out / "checkpoints" / "latest.json", out / "best" / "best.json"]:
         assert str(tmp_path) not in rec.read_text()
