@@ -102,6 +102,10 @@ def test_more_bad_numbers(capsys, argv):
     _refused(capsys, argv, argv[1])
 
 
+def test_a_directory_where_a_file_goes(tmp_path, capsys):
+    _refused(capsys, ["simulate", "--gait", str(tmp_path)], "Is a directory")
+
+
 def test_readme_table2_excerpt_is_the_commands_output(capsys):
     """The README's `swimenv table2` excerpt is the real output (the solve-time column aside)."""
     text = (REPO / "README.md").read_text()
