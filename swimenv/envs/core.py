@@ -645,7 +645,7 @@ class SwimmerCore:
                 np.zeros((2, 2))
         act = np.asarray(ch.body.actuated, dtype=np.int64)
         jl = np.array([self.limits, self.servo_range, self.phi_eta_a], dtype=float)
-        sc = np.array([DYNAMICS.index(cfg.dynamics), ACTION_MODES.index(cfg.action_mode),
+        sc = np.array([DYNAMICS.index(cfg.dynamics), 1 if cfg.action_mode == "servo" else 0,
                        cm.COST_CODES[cfg.cost], cfg.substeps, self.h, self.dt, cfg.servo_kp, cfg.servo_kd,
                        cfg.max_rate, cfg.max_speed, cfg.joint_limit, ch.mass], dtype=float)
         consts = (vec, mats, C1, C2, E0, C0, act, jl, sc)
