@@ -208,7 +208,9 @@ class _Programme:
         r = Tj.shape[1]
         T = np.zeros((prob.n_params, 2 * K * r + 1))
         for blk in range(2 * K):
-            T[blk * l:(blk + 1) * l, blk * r:(blk + 1) * r] = Tj
+            # harmonic k enters the rates k times as strongly: z = k phi_hat_k balances the variables
+            k = blk % K + 1
+            T[blk * l:(blk + 1) * l, blk * r:(blk + 1) * r] = Tj / k
         T[-1, -1] = omega_scale
         self.T = T
         self.cost_scale = cost_scale
@@ -496,7 +498,8 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
                          harmonics: int = 1, rules: TaskRules | None = None, amplitude_bound: float | None = None,
                          symmetric: bool = False, starts: tuple[str, ...] = DEFAULT_STARTS, points: int | None = None,
                          geometry_points: int | None = None, max_iter: int = 300, ftol: float = 1e-10,
-                         steady_velocity: bool = False, use_cache: bool = True) -> NonlinearGait:
+                         steady_velocity: bool = False, initial: NonlinearGait | None = None,
+                         use_cache: bool = True) -> NonlinearGait:
     """The least-cost K-harmonic periodic gait under the task's rules (module docstring).
 
     :param posture: a :class:`~swimenv.model.posture.NominalPosture` (its body, springs and eta).
@@ -514,6 +517,8 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
     :param max_iter, ftol: SLSQP settings.
     :param steady_velocity: with ``dynamics="bilinear"``, hold v constant over the period (Theorem 1's
         model, :class:`~swimenv.gait.periodic.PeriodicProblem`); the optimiser then returns Theorem 1's gait.
+    :param initial: start from this gait (its phasors, padded to K harmonics, and frequency) instead of
+        the one-harmonic starts.
     :raises UnreachableTargetError: no start reaches the target speed under the rules.
     :raises GaitError: unactuated joints, or a symmetric search on an asymmetric posture.
     """
@@ -540,7 +545,8 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
         raise GaitError("symmetric=True needs a mirror-symmetric posture (e.g. the U posture)")
     key = (posture.body.cache_key(), posture.eta.tobytes(), float(posture.speed), cost.name, target, dynamics, K,
            rules.joint_limit, rules.clearance_for(posture.body), amplitude_bound, bool(symmetric), tuple(starts),
-           points, geometry_points, max_iter, ftol, bool(steady_velocity))
+           points, geometry_points, max_iter, ftol, bool(steady_velocity),
+           None if initial is None else (initial.joint_phasors.tobytes(), initial.omega))
     if use_cache and key in _CACHE:
         return _CACHE[key]
     chain = Chain(posture.body)
@@ -617,9 +623,14 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
         if take:
             best = ((prog, z, vals, x, res, viol, name), ok)
 
+    if initial is not None:
+        probK = PeriodicProblem(chain, posture.eta, cost, harmonics=K, points=M, dynamics=dynamics, bilinear=bm,
+                                steady_velocity=steady_velocity)
+        consider(f"initial gait (K = {initial.harmonics})", run(probK, "initial", initial.joint_phasors, initial.omega))
+        cand = []
     for name, ph, w in cand:
         consider(name, run(prob1, name, ph, w))
-    if K > 1 and best is not None:
+    if K > 1 and best is not None and initial is None:
         probK = PeriodicProblem(chain, posture.eta, cost, harmonics=K, points=M, dynamics=dynamics, bilinear=bm,
                                 steady_velocity=steady_velocity)
         (prog, z, *_, name1), _ = best
