@@ -45,12 +45,6 @@ def _synthetic(n: int, amplitude: float, k: float) -> np.ndarray:
 def run(args: argparse.Namespace) -> int:
     if args.links < 2:
         raise ValueError(f"--links must be >= 2, got {args.links}")
-    if not args.periods >= 1:
-        raise ValueError(f"--periods must be >= 1, got {args.periods}")
-    body = BodyParams(n_links=args.links)
-    posture = make_posture(args.posture, body, args.speed)
-    chain = Chain(posture.body)
-    n = chain.n
     for name in ("speed", "omega", "amplitude", "wavenumber", "periods", "dt"):
         v = getattr(args, name)
         if v is not None and not np.isfinite(v):
@@ -59,6 +53,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--dt must be > 0 s, got {args.dt}")
     if args.links > 100:
         raise ValueError(f"--links must be <= 100, got {args.links}")
+    if not 1 <= args.periods <= 1e4:
+        raise ValueError(f"--periods must be in [1, 1e4], got {args.periods}")
+    body = BodyParams(n_links=args.links)
+    posture = make_posture(args.posture, body, args.speed)
+    chain = Chain(posture.body)
+    n = chain.n
     if args.gait:
         key = "theta_phasor" if args.mode == "enforced" else "torque_phasor"
         try:
@@ -84,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
     if not (np.isfinite(omega) and omega > 0):
         raise ValueError(f"--omega must be > 0 rad/s, got {omega}")
     period = 2 * np.pi / omega
+    if args.mode == "torque" and args.periods * period / args.dt > 1e7:
+        raise ValueError(f"{args.periods:g} periods of {period:.3g} s at --dt {args.dt:g} s are "
+                         f"{args.periods * period / args.dt:.3g} RK4 steps (at most 1e7): use fewer periods or a larger --dt")
     t0 = time.perf_counter()
     out: dict = {"mode": args.mode, "posture": args.posture, "links": n, "omega": omega, "period": period,
                  "periods": args.periods}
