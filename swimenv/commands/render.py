@@ -49,6 +49,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out must be a .gif file (an animation), got {args.out!r}")
     if not (np.isfinite(args.fps) and np.isfinite(args.slowdown)):
         raise ValueError("--fps and --slowdown must be finite")
+    if args.seconds * args.fps * args.slowdown > 5000:
+        raise ValueError(f"--seconds x --fps x --slowdown = {args.seconds * args.fps * args.slowdown:.3g} frames; "
+                         "at most 5000 fit in a GIF (shorten --seconds or lower --fps)")
     if args.env not in gym.registry:
         known = ", ".join(k for k in gym.registry if k.startswith("swimenv/"))
         raise ValueError(f"unknown env id {args.env!r} (swimenv ids: {known})")
