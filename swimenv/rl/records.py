@@ -62,6 +62,7 @@ __all__ = [
 
 MODES = ("torque", "servo", "residual")
 KEEP_CHECKPOINTS = 2
+MAX_BODIES = 4096  # bodies in one vector env (training batch or evaluation episodes at once)
 EVAL_CSV_FIELDS = ("timesteps", "wall_seconds", "mean_reward", "std_reward", "mean_cost", "v_x", "abs_v_y",
                    "positive_power", "gait_frequency", "success_rate", "diverged_rate")
 _STEP_RE = re.compile(r"^step_(\d+)\.(zip|json)$")
@@ -98,8 +99,9 @@ def make_venv(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = Non
 
     env_kwargs = dict(env_kwargs or {})
     n_envs = int(n_envs)
-    if n_envs < 1:
-        raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+    if not 1 <= n_envs <= MAX_BODIES:
+        raise ValueError(f"the number of bodies (n_envs, --n-envs, --episodes, --eval-episodes) must be in "
+                         f"[1, {MAX_BODIES}], got {n_envs}")
     if env_id not in gym.registry:
         known = ", ".join(k for k in gym.registry if k.startswith("swimenv/"))
         raise ValueError(f"unknown env id {env_id!r} (swimenv ids: {known})")
