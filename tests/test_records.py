@@ -179,3 +179,13 @@ def test_sigterm_checkpoints_at_the_end_of_the_rollout_and_stops(tmp_path):
     assert "checkpoint saved; continue with --resume" in err.decode()
     ck = json.loads((out / "checkpoints" / "latest.json").read_text())
     assert ck["num_timesteps"] > 0 and ck["num_timesteps"] % 128 == 0  # a rollout boundary (2 x 64 steps)
+
+
+def test_wall_time_checkpoints_between_rollouts(tmp_path):
+    out = tmp_path / "run"
+    # step checkpoints effectively off; a wall-time interval shorter than a rollout checkpoints at each boundary
+    assert main(["train", "--env", ENV, "--timesteps", "384", "--out", str(out), "--eval-freq", "0",
+                 "--save-freq", "1000000", "--save-seconds", "1e-6", "--no-progress", *SMOKE]) == 0
+    steps = [c["num_timesteps"] for c in checkpoint_candidates(out)[0]]
+    assert steps == [384, 256]  # 128 and 256 were taken (only the two newest kept), 384 at the end
+    assert all(s % 128 == 0 for s in steps)  # rollout boundaries (2 bodies x 64 steps)
