@@ -11,6 +11,8 @@ O(n) banded one (``swimenv.model.fast``). Prints tables; not a test.
 Each of our env steps is one control period of the 18-link body (1 ms and one 1 ms RK4 step in
 torque mode, 5 ms and twenty 0.25 ms RK4 steps in servo mode: the env defaults); a Swimmer-v5
 step is 40 ms of a 3-link body.
+Each row times the numba env, the numpy env and Swimmer-v5 in alternating bursts (5 rounds), so a
+shared machine's changing load weighs alike on the three and the ratios are measured side by side.
 Actions are zero (the body coasts; no resets during the timing), so the env numbers are the cost of
 the physics plus the env bookkeeping, not of a policy. PPO training counts env steps per wall
 second of ``model.learn`` (rollouts, policy inference and updates; no evaluation callback).
@@ -56,25 +58,22 @@ def time_loop(step, min_time: float) -> tuple[float, int]:
             return el / k, k
 
 
-def bench_single(env_id, seconds, **kw) -> dict:
+def make_single(env_id, **kw):
+    """(step function, bodies per step, control period) of a single env under zero actions."""
     env = gym.make(env_id, episode_seconds=1e4, **kw)
     env.reset(seed=0)
     a = np.zeros(env.action_space.shape, dtype=np.float32)
-    per, _ = time_loop(lambda: env.step(a), seconds)
-    dt = env.unwrapped.dt
-    return {"steps_per_s": 1 / per, "sim_s_per_s": dt / per}
+    return (lambda: env.step(a)), 1, env.unwrapped.dt
 
 
-def bench_vector(env_id, N, seconds, **kw) -> dict:
+def make_vector(env_id, N, **kw):
     envs = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", episode_seconds=1e4, **kw)
     envs.reset(seed=0)
     a = np.zeros(envs.action_space.shape, dtype=np.float32)
-    per, _ = time_loop(lambda: envs.step(a), seconds)
-    dt = envs.unwrapped.dt
-    return {"steps_per_s": N / per, "sim_s_per_s": N * dt / per}
+    return (lambda: envs.step(a)), N, envs.unwrapped.dt
 
 
-def bench_mujoco(seconds) -> dict | None:
+def make_mujoco():
     try:
         import mujoco  # noqa: F401
     except ImportError:
@@ -88,8 +87,19 @@ def bench_mujoco(seconds) -> dict | None:
         if te or tr:
             env.reset()
 
-    per, _ = time_loop(step, seconds)
-    return {"steps_per_s": 1 / per, "sim_s_per_s": env.unwrapped.dt / per, "dt": env.unwrapped.dt}
+    return step, 1, env.unwrapped.dt
+
+
+def interleaved(entries, seconds, rounds=5) -> list[dict]:
+    """Time the (step, bodies, dt) entries in alternating bursts of seconds / rounds each, so that
+    the load of a shared machine varies alike for all of them; env-steps/s over all bursts."""
+    tot = [[0.0, 0] for _ in entries]
+    for _ in range(rounds):
+        for k, (step, _, _) in enumerate(entries):
+            per, m = time_loop(step, seconds / rounds)
+            tot[k][0] += per * m
+            tot[k][1] += m
+    return [{"steps_per_s": N * m / t, "sim_s_per_s": N * dt * m / t} for (t, m), (_, N, dt) in zip(tot, entries)]
 
 
 def bench_solve(seconds) -> list[dict]:
@@ -138,14 +148,14 @@ def bench_ppo(mode: str, backend: str, steps: int, env_id: str) -> dict:
 
 _COMPILE_SNIPPET = """
 import time
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 import numpy as np, gymnasium as gym, swimenv
-t1 = time.perf_counter()
+t1, c1 = time.perf_counter(), time.process_time()
 env = gym.make("swimenv/Jellyfish-v0")
 env.reset(seed=0)
 env.step(np.zeros(env.action_space.shape))
-t2 = time.perf_counter()
-print(t1 - t0, t2 - t1)
+t2, c2 = time.perf_counter(), time.process_time()
+print(t1 - t0, t2 - t1, c2 - c1)
 """
 
 
@@ -165,8 +175,8 @@ def bench_compile() -> dict:
         for label in ("cold", "warm"):
             res = subprocess.run([sys.executable, "-c", _COMPILE_SNIPPET], env=env, capture_output=True, text=True,
                                  check=True)
-            imp, first = (float(x) for x in res.stdout.split())
-            out[label] = {"import_s": imp, "first_env_s": first}
+            imp, first, cpu = (float(x) for x in res.stdout.split())
+            out[label] = {"import_s": imp, "first_env_s": first, "first_env_cpu_s": cpu}
     return out
 
 
@@ -183,32 +193,41 @@ def main(argv=None) -> int:
     kw = _env_kwargs()
     res: dict = {"env": a.env, "rows": [], "ppo": []}
     print(f"# env throughput, one core (OPENBLAS_NUM_THREADS=1), {a.env}, zero actions\n", flush=True)
-    mj = bench_mujoco(a.seconds)
-    res["mujoco_swimmer_v5"] = mj
-    ref = mj["steps_per_s"] if mj else None
+    mj = make_mujoco()
     cases = [("torque", "single", 1), ("torque", "vector", 16), ("torque", "vector", 256), ("servo", "single", 1),
              ("servo", "vector", 256)]
-    for mode, kind, N in cases:
+    refs = []
+    for mode, kind, N in cases:  # each row: numba, numpy and Swimmer-v5 timed in alternating bursts
+        entries = []
         for backend in ("numba", "numpy"):
             if kind == "single":
-                r = bench_single(a.env, a.seconds, action_mode=mode, backend=backend, **kw)
+                entries.append(make_single(a.env, action_mode=mode, backend=backend, **kw))
             else:
-                r = bench_vector(a.env, N, a.seconds, action_mode=mode, backend=backend, **kw)
-            res["rows"].append({"kind": kind, "mode": mode, "N": N, "backend": backend, **r})
-    print("| env | mode | N | numba env-steps/s | vs Swimmer-v5 | numpy env-steps/s | vs Swimmer-v5 | numba / numpy |")
-    print("|---|---|---|---|---|---|---|---|")
-    if mj:
-        print(f"| MuJoCo Swimmer-v5 (3 links, {mj['dt'] * 1e3:.0f} ms steps) | - | 1 | {mj['steps_per_s']:,.0f} | 1.00 | "
-              f"| | |")
+                entries.append(make_vector(a.env, N, action_mode=mode, backend=backend, **kw))
+        if mj:
+            entries.append(mj)
+        timed = interleaved(entries, a.seconds)
+        ref = timed[2]["steps_per_s"] if mj else None
+        refs.append(ref)
+        for backend, r in zip(("numba", "numpy"), timed[:2]):
+            res["rows"].append({"kind": kind, "mode": mode, "N": N, "backend": backend, **r,
+                                "ratio_swimmer_v5": r["steps_per_s"] / ref if ref else None,
+                                "swimmer_v5_steps_per_s": ref})
+    res["mujoco_swimmer_v5"] = {"steps_per_s_per_row": refs, "dt": mj[2]} if mj else None
+    print("| env | mode | N | numba env-steps/s | vs Swimmer-v5 | numpy env-steps/s | vs Swimmer-v5 | numba / numpy | "
+          "Swimmer-v5 steps/s (same bursts) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     rows = res["rows"]
     for k in range(0, len(rows), 2):
         rc, rn = rows[k], rows[k + 1]
 
         def ratio(r):
-            return f"{r['steps_per_s'] / ref:.2f}" if ref else "n/a"
+            return f"{r['ratio_swimmer_v5']:.2f}" if r["ratio_swimmer_v5"] else "n/a"
 
+        sw = f"{rc['swimmer_v5_steps_per_s']:,.0f}" if rc["swimmer_v5_steps_per_s"] else "n/a"
         print(f"| swimenv {rc['kind']} | {rc['mode']} | {rc['N']} | {rc['steps_per_s']:,.0f} | {ratio(rc)} | "
-              f"{rn['steps_per_s']:,.0f} | {ratio(rn)} | {rc['steps_per_s'] / rn['steps_per_s']:.1f} |", flush=True)
+              f"{rn['steps_per_s']:,.0f} | {ratio(rn)} | {rc['steps_per_s'] / rn['steps_per_s']:.1f} | {sw} |",
+              flush=True)
     if a.ppo_steps > 0:
         print(f"\n# PPO training (SB3, baselines/ppo.yml, torch 1 thread, {a.ppo_steps:,} steps), env-steps/s\n")
         print("| agent | n_envs | numba | numpy | numba / numpy |")
@@ -220,10 +239,11 @@ def main(argv=None) -> int:
                   f"{pair[0]['steps_per_s'] / pair[1]['steps_per_s']:.2f} |", flush=True)
     print("\n# numba compile time: first gym.make + reset + step in a fresh process (after the imports)\n")
     res["compile"] = cp = bench_compile()
-    print("| numba cache | imports (s) | first env (s) |")
-    print("|---|---|---|")
+    print("| numba cache | imports, wall (s) | first env, wall (s) | first env, CPU time of the process (s) |")
+    print("|---|---|---|---|")
     for label in ("cold", "warm"):
-        print(f"| {label} | {cp[label]['import_s']:.2f} | {cp[label]['first_env_s']:.2f} |")
+        print(f"| {label} | {cp[label]['import_s']:.2f} | {cp[label]['first_env_s']:.2f} | "
+              f"{cp[label]['first_env_cpu_s']:.2f} |")
     print("\n# theta_ddot solve per body (accelerations incl. fluid and Coriolis terms), microseconds\n")
     print("| n | N | dense O(n^3) | banded O(n) | speed-up |")
     print("|---|---|--------------|-------------|----------|")
