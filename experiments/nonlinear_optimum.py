@@ -51,7 +51,7 @@ class Config:
     costs: tuple = ("power", "bending_rate", "torque_rate")
     speed: float = -0.1
     k_high: int = 5
-    max_iter_high: int = 300  # SLSQP iterations of the K = k_high search (its KKT residual is reported)
+    max_iter_high: int = 150  # SLSQP iterations of the K = k_high search (its KKT residual is reported)
     clearances: tuple = (0.25, 0.5, 0.75, 1.0)  # link lengths, for the dependence study (Jellyfish power)
     out_md: str = "experiments/results/nonlinear_optimum.md"
     out_json: str = "experiments/results/nonlinear_optimum.json"
@@ -100,6 +100,44 @@ def gait_row(name, g, paper_phi, posture):
     return r
 
 
+def write_md():
+    chk = results["checks"]
+    seconds = results.get("seconds", time.perf_counter() - t_start)
+    UNITS = {"power": ("mW", 1e3), "bending_rate": ("rad^2/s^2", 1.0), "torque_rate": ("nN^2 m^2/s^2", 1e18)}
+    lines = ["# The least-cost gait of the nonlinear body under the env's rules", "",
+             f"`python experiments/nonlinear_optimum.py{' --quick' if cfg.quick else ''}` "
+             f"({seconds / 60:.1f} min). Every gait is measured on the nonlinear model (eq. 1) with its "
+             "rotation free; target v_x = -100 mm/s; rules: |phi_j| <= 0.9 pi, non-adjacent links >= half a link "
+             "length (2.98 mm) apart. similarity = |<phi_1, phi_paper>| / (|phi_1| |phi_paper|) of the first "
+             "harmonics; KKT = relative projected-gradient residual.", ""]
+    for key, rows in results["tables"].items():
+        cost = key.split("/")[1]
+        unit, sc = UNITS[cost]
+        lines += [f"## {key}", "", f"| gait | K | cost ({unit}) | omega (rad/s) | v_x (mm/s) | amplitude (rad^2) | "
+                  "peak joint (rad) | clearance (mm) | similarity | KKT |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            if "error" in r:
+                lines.append(f"| {r['row']} | {r['K']} | {r['error']} | | | | | | | |")
+                continue
+            kkt = f"{r['kkt']:.1e}" if "kkt" in r else ""
+            lines.append(f"| {r['row']} | {r['K']} | {sc * r['cost']:.4g} | {r['omega']:.2f} | {1e3 * r['v_x']:.1f} | "
+                         f"{r['amplitude']:.2f} | {r['peak_joint_angle']:.3f} | {r['clearance_mm']:.2f} | "
+                         f"{r['similarity']:.3f} | {kkt} |")
+        lines.append("")
+    lines += ["## Starts (K = 1): where each ended", ""]
+    for key, ends in results["starts"].items():
+        lines.append(f"- {key}: " + "; ".join(
+            f"{e['name']}: {e['mean_cost']:.5g} at omega {e['omega']:.2f}{' (mirror symmetric)' if e['mirror_symmetric'] else ''}"
+            for e in ends))
+    lines += ["", "## Checks", ""]
+    for k, v in chk.items():
+        lines.append(f"- {k}: {v}")
+    with open(cfg.out_md, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    log("wrote", cfg.out_md)
+
+
+
 results = {"config": asdict(cfg), "tables": {}, "starts": {}, "checks": {}}
 phasors = {}
 for body_name, posture_name in cfg.bodies:
@@ -142,6 +180,7 @@ for body_name, posture_name in cfg.bodies:
                 results["checks"][f"{key}/symmetric K=1 cost"] = str(exc)
         with open(cfg.out_json, "w") as fh:
             json.dump(results, fh, indent=1, default=float)
+        write_md()
 
 # ---- checks on the Jellyfish power gait
 posture = make_posture("u", BodyParams(), cfg.speed)
@@ -188,39 +227,7 @@ results["seconds"] = time.perf_counter() - t_start
 with open(cfg.out_json, "w") as fh:
     json.dump(results, fh, indent=1, default=float)
 
-# ---- the markdown table
-UNITS = {"power": ("mW", 1e3), "bending_rate": ("rad^2/s^2", 1.0), "torque_rate": ("nN^2 m^2/s^2", 1e18)}
-lines = ["# The least-cost gait of the nonlinear body under the env's rules", "",
-         f"`python experiments/nonlinear_optimum.py{' --quick' if cfg.quick else ''}` "
-         f"({results['seconds'] / 60:.1f} min). Every gait is measured on the nonlinear model (eq. 1) with its "
-         "rotation free; target v_x = -100 mm/s; rules: |phi_j| <= 0.9 pi, non-adjacent links >= half a link "
-         "length (2.98 mm) apart. similarity = |<phi_1, phi_paper>| / (|phi_1| |phi_paper|) of the first "
-         "harmonics; KKT = relative projected-gradient residual.", ""]
-for key, rows in results["tables"].items():
-    cost = key.split("/")[1]
-    unit, sc = UNITS[cost]
-    lines += [f"## {key}", "", f"| gait | K | cost ({unit}) | omega (rad/s) | v_x (mm/s) | amplitude (rad^2) | "
-              "peak joint (rad) | clearance (mm) | similarity | KKT |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        if "error" in r:
-            lines.append(f"| {r['row']} | {r['K']} | {r['error']} | | | | | | | |")
-            continue
-        kkt = f"{r['kkt']:.1e}" if "kkt" in r else ""
-        lines.append(f"| {r['row']} | {r['K']} | {sc * r['cost']:.4g} | {r['omega']:.2f} | {1e3 * r['v_x']:.1f} | "
-                     f"{r['amplitude']:.2f} | {r['peak_joint_angle']:.3f} | {r['clearance_mm']:.2f} | "
-                     f"{r['similarity']:.3f} | {kkt} |")
-    lines.append("")
-lines += ["## Starts (K = 1): where each ended", ""]
-for key, ends in results["starts"].items():
-    lines.append(f"- {key}: " + "; ".join(
-        f"{e['name']}: {e['mean_cost']:.5g} at omega {e['omega']:.2f}{' (mirror symmetric)' if e['mirror_symmetric'] else ''}"
-        for e in ends))
-lines += ["", "## Checks", ""]
-for k, v in chk.items():
-    lines.append(f"- {k}: {v}")
-with open(cfg.out_md, "w") as fh:
-    fh.write("\n".join(lines) + "\n")
-log("wrote", cfg.out_md)
+write_md()
 
 # ---- figure in the style of the paper's Fig. 3: the paper's optimum and the nonlinear optimum
 import matplotlib  # noqa: E402

@@ -586,17 +586,44 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
             lb = np.full(nz, -2 * np.pi)
             ub = np.full(nz, 2 * np.pi)
             lb[-1], ub[-1] = 0.05, 20.0
-            res = minimize(prog.f, np.clip(z0, lb, ub), jac=prog.df, constraints=cons, method="SLSQP",
-                           bounds=list(zip(lb, ub)), options={"maxiter": max_iter, "ftol": ftol})
-            if _DEBUG:
-                print(name, res.message, res.nit, res.fun)
+            def violation(zz):
+                return float(max(np.max(np.abs(prog.eq(zz))), max(0.0, -float(np.min(prog.ineq(zz))))))
+
+            kept = {"f": np.inf, "z": None}
+
+            def keep(zk):  # the best feasible iterate, in case SLSQP ends elsewhere (iteration limit)
+                try:
+                    if violation(zk) <= 0.1 * SPEED_RTOL and prog.f(zk) < kept["f"]:
+                        kept["f"], kept["z"] = prog.f(zk), np.array(zk)
+                except PeriodicSolveError:
+                    pass
+
+            zs = np.clip(z0, lb, ub)
+            keep(zs)
+            left, nit = max_iter, 0
+            for _restart in range(4):
+                res = minimize(prog.f, zs, jac=prog.df, constraints=cons, method="SLSQP",
+                               bounds=list(zip(lb, ub)), options={"maxiter": left, "ftol": ftol}, callback=keep)
+                nit += int(res.nit)
+                left = max_iter - nit
+                if _DEBUG:
+                    print(name, res.message, res.nit, res.fun)
+                # SLSQP's QP subproblem can fail (status 3-8: LSQ iteration limit, incompatible or singular
+                # constraints, line search); restart it (a fresh quasi-Newton matrix) from where it stopped
+                if res.status not in (3, 4, 5, 6, 7, 8) or left <= 0:
+                    break
+                zs = np.clip(res.x, lb, ub)
+            res.nit = nit
             z = res.x
+            viol = violation(z)
+            if kept["z"] is not None and (viol > SPEED_RTOL or prog.f(z) > kept["f"]):
+                z = kept["z"]
+                viol = violation(z)
             vals, _, x = prog.evaluate(z)
         except PeriodicSolveError as exc:
             if _DEBUG:
                 print(name, "failed:", exc)
             return None
-        viol = float(max(np.max(np.abs(prog.eq(z))), max(0.0, -float(np.min(prog.ineq(z))))))
         return prog, z, vals, x, res, viol
 
     ends = []
