@@ -114,9 +114,10 @@ def feedforward_torque(model: Chain | BilinearModel, ref: GaitReference, t, v, b
     v = np.atleast_2d(v)
     fn = _compiled_inverse_dynamics(model) if backend == "numba" else None
     if fn is not None:
-        f = np.ascontiguousarray
-        return fn(f(th, dtype=float), f(dth, dtype=float), f(ddth, dtype=float),
-                  f(np.broadcast_to(v, th.shape[:1] + (2,)), dtype=float))
+        def f(x):  # C-contiguous, writeable float64: one compiled signature (numba types read-only arrays apart)
+            return np.require(x, dtype=float, requirements=("C", "W"))
+
+        return fn(f(th), f(dth), f(ddth), f(np.broadcast_to(v, th.shape[:1] + (2,))))
     if isinstance(model, BilinearModel):
         vt = th - model.eta
         tau = ddth @ model.J.T + dth @ model.D.T + vt @ model.K.T + np.einsum("inm,bm,bi->bn", model.Lam, vt, v)

@@ -650,15 +650,16 @@ class SwimmerCore:
                        cfg.max_rate, cfg.max_speed, cfg.joint_limit, ch.mass], dtype=float)
         consts = (vec, mats, C1, C2, E0, C0, act, jl, sc)
         kernel = cm.control_step
-        asc = np.ascontiguousarray
+        def asc(x):  # C-contiguous writeable float64: the one compiled signature (no recompilation)
+            return np.require(x, dtype=float, requirements=("C", "W"))
 
         def step(y0, action, alive, prev_u, prev_valid):
-            return kernel(y0, asc(action, dtype=float), alive, prev_u, prev_valid, *consts)
+            return kernel(y0, asc(action), alive, prev_u, prev_valid, *consts)
 
         vec_clear = vec
 
         def clearance(theta):
-            return cm.min_clearance(asc(theta, dtype=float), vec_clear)
+            return cm.min_clearance(asc(theta), vec_clear)
 
         self._min_clearance = clearance
         return step
