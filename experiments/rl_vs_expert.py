@@ -18,7 +18,12 @@ Cells (each over ``seeds``, against the expert and the speed-matched expert):
 
 Every training is ``swimenv.rl.train.train`` into ``runs/<env>/<cost>/<dynamics>/<mode>/seed<k>``
 followed by an evaluation (``evaluation.json``); experts are evaluated once per
-(env, cost, dynamics). At most ``parallel`` jobs run at once, each a subprocess with one thread.
+(env, cost, dynamics). Every job is a Ray task with ``num_cpus=1`` (:class:`swimenv.rl.grid.RayScheduler`)
+running this script's ``--_job`` mode in a process of its own with one thread: by default on an
+embedded local Ray instance with ``parallel`` CPUs (at most that many jobs at once); with
+``--address auto`` (a cluster started with ``ray start``) or ``--address ray://HOST:PORT`` on a Ray
+cluster, whose nodes must see this checkout and the ``runs`` / ``out`` folders at the same paths (a
+shared file system): the jobs write their run folders there and the table is rebuilt from them.
 **Resumable cell by cell**: a cell with its ``evaluation.json`` is skipped, an interrupted
 training resumes from its last checkpoint (kill the script at any time and start it again). An
 evaluation measured with another integrator step than the env's current default (``rk4_step``)
@@ -41,9 +46,7 @@ import csv
 import json
 import math
 import os
-import subprocess
 import sys
-import threading
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -78,7 +81,9 @@ class Config:
     n_envs: int = 0
     """bodies per training batch (0: the baselines/ppo.yml entry's)"""
     parallel: int = 2
-    """jobs at once (one thread each)"""
+    """CPUs of the embedded local Ray instance: jobs at once (one thread each)"""
+    address: str = ""
+    """Ray cluster to run the jobs on: empty (an embedded local instance), auto, or ray://HOST:PORT"""
     best_agent: str = "auto"
     """agent for the bending_rate / torque_rate / Leech cells: auto | torque | servo | residual"""
     out: str = str(HERE / "results")
@@ -314,88 +319,6 @@ def _label(job: dict) -> str:
     if job["kind"] != "expert":
         parts += [job["mode"], f"seed {job['seed']}"]
     return "[" + " ".join(parts) + "]"
-
-
-class Scheduler:
-    """Runs jobs as subprocesses, at most ``parallel`` at once, and prints a status line (what
-    runs, how far each training is) at least every :data:`HEARTBEAT_SECONDS`."""
-
-    def __init__(self, parallel: int, log: Path) -> None:
-        self.parallel = max(1, parallel)
-        self.running: list[tuple[subprocess.Popen, dict, float]] = []
-        self.log = log
-        self.failed: list[dict] = []
-        self.done = 0
-        self.t0 = time.time()
-        self._beat = time.time()
-        self._progress: dict[int, tuple[int, int]] = {}
-        self._lock = threading.Lock()
-
-    def _reader(self, proc: subprocess.Popen, job: dict) -> None:
-        """The job's stdout: progress lines are kept for the heartbeat, the others printed at once."""
-        for line in proc.stdout:
-            line = line.rstrip("\n")
-            if line.startswith(PROGRESS):
-                try:
-                    steps, total = (int(x) for x in line.split()[1:3])
-                except ValueError:
-                    continue
-                with self._lock:
-                    self._progress[proc.pid] = (steps, total)
-            elif line.strip():
-                print(line, flush=True)
-
-    def heartbeat(self, force: bool = False) -> None:
-        now = time.time()
-        if not self.running or (not force and now - self._beat < HEARTBEAT_SECONDS):
-            return
-        self._beat = now
-        parts = []
-        with self._lock:
-            for proc, job, t0, _ in self.running:
-                if job["kind"] == "train" and proc.pid in self._progress:
-                    steps, total = self._progress[proc.pid]
-                    what = f"{steps:,}/{total:,} steps"
-                elif job["kind"] == "train":
-                    what = "starting"
-                else:
-                    what = "evaluating"
-                parts.append(f"{_label(job)} {what} ({now - t0:.0f} s)")
-        print(f"{(now - self.t0) / 60:5.1f} min | {self.done} job(s) done, running: " + "; ".join(parts), flush=True)
-
-    def submit(self, job: dict) -> None:
-        while len(self.running) >= self.parallel:
-            self.poll()
-            time.sleep(0.5)
-        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-        Path(job["dir"]).mkdir(parents=True, exist_ok=True)
-        with open(Path(job["dir"]) / "job.log", "a") as logf:  # the child keeps its own handle
-            proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--_job", json.dumps(job)],
-                                    cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=logf, text=True, bufsize=1)
-        reader = threading.Thread(target=self._reader, args=(proc, job), daemon=True)
-        reader.start()
-        self.running.append((proc, job, time.time(), reader))
-
-    def poll(self) -> None:
-        still = []
-        for entry in self.running:
-            proc, job, t0, reader = entry
-            if proc.poll() is None:
-                still.append(entry)
-                continue
-            reader.join(timeout=5)
-            self.done += 1
-            if proc.returncode != 0:
-                self.failed.append(job)
-                print(f"{_label(job)} job failed (exit {proc.returncode}), see {Path(job['dir']) / 'job.log'}",
-                      flush=True)
-        self.running = still
-        self.heartbeat()
-
-    def wait(self) -> None:
-        while self.running:
-            self.poll()
-            time.sleep(0.5)
 
 
 # ---------------------------------------------------------------------------- results
@@ -701,7 +624,10 @@ def main(argv=None) -> int:
     t0 = time.time()
     s1 = stage1()
     if not cfg.report_only:
-        sched = Scheduler(cfg.parallel, runs / "scheduler.log")
+        from swimenv.rl.grid import RayScheduler
+
+        sched = RayScheduler(str(Path(__file__).resolve()), cwd=str(REPO), address=cfg.address or None,
+                             num_cpus=cfg.parallel, label=_label, heartbeat=HEARTBEAT_SECONDS, progress_prefix=PROGRESS)
         for g in expert_groups(s1 + stage2("servo")):
             if not expert_done(cfg, g):
                 sched.submit(expert_job(cfg, g))
@@ -729,6 +655,7 @@ def main(argv=None) -> int:
                 if (d / "result.json").exists() and not evaluation_current(d / "evaluation.json"):
                     sched.submit(evaluate_job(cfg, c, s))
         sched.wait()
+        sched.shutdown()
         if sched.failed:
             print(f"{len(sched.failed)} job(s) failed; rerun to retry them", flush=True)
     best = choose_best(cfg) or "servo"

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import textwrap
-import time
-from pathlib import Path
 
 import pytest
 
@@ -18,6 +16,7 @@ SCRIPT = textwrap.dedent('''
     import json, os, sys, time
     job = json.loads(sys.argv[sys.argv.index("--_job") + 1])
     t0 = time.time()
+    print("@progress 5 10", flush=True)
     time.sleep(job["sleep"])
     with open(os.path.join(job["dir"], "out.json"), "w") as f:
         json.dump({"x2": 2 * job["x"], "t0": t0, "t1": time.time(), "threads": os.environ["OPENBLAS_NUM_THREADS"]}, f)
@@ -52,7 +51,8 @@ def test_jobs_run_as_ray_tasks_two_at_a_time(tmp_path):
     assert any(line.startswith("finished in") and "x=2" in line for line in lines)
     assert any("failed (exit 3)" in line and "x=-1" in line for line in lines)
     assert any("queued or running" in line for line in lines)  # the heartbeat
-    assert "job 1 done" in lines
+    assert any("5/10 steps" in line for line in lines)  # the heartbeat shows a job's progress
+    assert [r.stdout for r in sorted(sched.finished, key=lambda r: r.job["x"])] == [f"job {x} done" for x in (1, 2, 3)]
 
 
 def test_bad_address_is_refused(tmp_path):

@@ -15,8 +15,9 @@ modules) leaks into it.
   the same runs/results folder (a shared file system): the jobs read and write their run folders
   there, and the driver rebuilds the table from them.
 
-Progress: a line when a job starts and ends (with its wall time), and every ``heartbeat``
-seconds a line listing the running jobs and their elapsed time.
+Progress: a line when a job is queued and when it ends (with its wall time), the job's own output
+as it comes (Ray forwards it), and every ``heartbeat`` seconds a line listing the running jobs,
+each training's steps (from the job's ``@progress <steps> <total>`` lines) and elapsed time.
 """
 
 from __future__ import annotations
@@ -46,19 +47,37 @@ class JobOutcome:
     node: str = ""
 
 
-def run_job_process(script: str, job: dict, cwd: str) -> tuple[int, str, float, str]:
+PROGRESS_FILE = "progress.txt"
+
+
+def run_job_process(script: str, job: dict, cwd: str, progress_prefix: str = "@progress") -> tuple[int, str, float, str]:
     """Run one job as ``python script --_job <json>`` in ``cwd``; returns (exit code, stdout,
-    seconds, host). Executed inside a Ray task (or directly)."""
+    seconds, host). Executed inside a Ray task (or directly).
+
+    The job's stdout is read as it comes: a line starting with ``progress_prefix`` replaces
+    ``<job dir>/progress.txt`` (what the driver's heartbeat shows; the folder is shared on a
+    cluster), every other line is printed (Ray forwards it to the driver) and returned."""
     import socket
 
     t0 = time.time()
     env = {**os.environ, **_THREAD_ENV}
     d = Path(cwd) / job["dir"]
     d.mkdir(parents=True, exist_ok=True)
+    lines = []
     with open(d / "job.log", "a") as logf:
-        proc = subprocess.run([sys.executable, script, "--_job", json.dumps(job)], cwd=cwd,
-                              env=env, stdout=subprocess.PIPE, stderr=logf, text=True)
-    return proc.returncode, proc.stdout, time.time() - t0, socket.gethostname()
+        proc = subprocess.Popen([sys.executable, script, "--_job", json.dumps(job)], cwd=cwd, env=env,
+                                stdout=subprocess.PIPE, stderr=logf, text=True, bufsize=1)
+        for line in proc.stdout:
+            line = line.rstrip("\n")
+            if line.startswith(progress_prefix):
+                tmp = d / (PROGRESS_FILE + ".tmp")
+                tmp.write_text(line[len(progress_prefix):].strip())
+                os.replace(tmp, d / PROGRESS_FILE)
+            elif line.strip():
+                print(line, flush=True)
+                lines.append(line)
+        proc.wait()
+    return proc.returncode, "\n".join(lines), time.time() - t0, socket.gethostname()
 
 
 @dataclass
@@ -71,6 +90,7 @@ class RayScheduler:
     :param address: ``None`` (embedded local Ray), ``"auto"`` or ``"ray://HOST:PORT"``.
     :param num_cpus: CPUs of the embedded instance (default: the machine's); ignored on a cluster.
     :param label: ``job -> str``, the name of a job in progress lines.
+    :param progress_prefix: the job's progress lines (``<prefix> <steps> <total>``) on its stdout.
     :param heartbeat: seconds between progress lines while jobs run.
     """
 
@@ -80,6 +100,7 @@ class RayScheduler:
     num_cpus: int | None = None
     label: Callable[[dict], str] = lambda job: job.get("dir", "?")
     heartbeat: float = 10.0
+    progress_prefix: str = "@progress"
     printer: Callable[[str], None] = lambda line: print(line, flush=True)
     running: dict = field(default_factory=dict)
     failed: list = field(default_factory=list)
@@ -94,18 +115,22 @@ class RayScheduler:
             raise ValueError(f"num_cpus must be an integer >= 1, got {self.num_cpus!r}")
         self.script = str(Path(self.script).resolve())
         self.cwd = str(Path(self.cwd or os.getcwd()).resolve())
+        os.environ.setdefault("RAY_COLOR_PREFIX", "0")  # plain "(run_job_process pid=...)" prefixes
         if not ray.is_initialized():
             if self.address is None:
                 ray.init(num_cpus=self.num_cpus or os.cpu_count(), include_dashboard=False,
-                         configure_logging=False, log_to_driver=False)
+                         configure_logging=False, log_to_driver=True)
             else:
-                ray.init(address=self.address, log_to_driver=False)
+                ray.init(address=self.address, log_to_driver=True)
         self._remote = ray.remote(num_cpus=1, max_retries=0)(run_job_process)
         self._last_beat = time.time()
 
     def submit(self, job: dict) -> None:
         """Queue a job; Ray starts it when a CPU is free."""
-        ref = self._remote.remote(self.script, job, self.cwd)
+        ref = self._remote.remote(self.script, job, self.cwd, self.progress_prefix)
+        p = Path(self.cwd) / job["dir"] / PROGRESS_FILE
+        if p.exists():
+            p.unlink()
         self.running[ref] = (job, time.time())
         self.printer(f"queued: {self.label(job)}")
 
@@ -124,8 +149,6 @@ class RayScheduler:
                     code, out, secs, node = -1, f"{type(exc).__name__}: {exc}", time.time() - t0, ""
                 res = JobOutcome(job, code, out, secs, node)
                 done.append(res)
-                if out.strip():
-                    self.printer(out.strip())
                 if code != 0:
                     self.failed.append(job)
                     self.printer(f"failed (exit {code}) after {secs:.0f} s: {self.label(job)}; "
@@ -136,9 +159,17 @@ class RayScheduler:
         now = time.time()
         if self.running and now - self._last_beat >= self.heartbeat:
             self._last_beat = now
-            items = ", ".join(f"{self.label(j)} {int(now - t0)} s" for j, t0 in self.running.values())
-            self.printer(f"[{time.strftime('%H:%M:%S')}] {len(self.running)} job(s) queued or running: {items}")
+            items = "; ".join(f"{self.label(j)} {self._progress(j)}({int(now - t0)} s)" for j, t0 in self.running.values())
+            self.printer(f"[{time.strftime('%H:%M:%S')}] {len(self.finished) + len(self.failed)} done, "
+                         f"{len(self.running)} queued or running: {items}")
         return done
+
+    def _progress(self, job: dict) -> str:
+        try:
+            steps, total = (int(x) for x in (Path(self.cwd) / job["dir"] / PROGRESS_FILE).read_text().split()[:2])
+        except (OSError, ValueError):
+            return ""
+        return f"{steps:,}/{total:,} steps "
 
     def wait(self) -> None:
         """Block until every submitted job has finished, with progress lines."""
