@@ -15,7 +15,8 @@ Each row times the numba env, the numpy env and Swimmer-v5 in alternating bursts
 shared machine's changing load weighs alike on the three and the ratios are measured side by side.
 Actions are zero (the body coasts; no resets during the timing), so the env numbers are the cost of
 the physics plus the env bookkeeping, not of a policy. PPO training counts env steps per wall
-second of ``model.learn`` (rollouts, policy inference and updates; no evaluation callback).
+second of ``model.learn`` (rollouts, policy inference and updates; no evaluation callback), the two
+backends' models trained in alternating one-rollout chunks.
 """
 
 from __future__ import annotations
@@ -122,8 +123,9 @@ def bench_solve(seconds) -> list[dict]:
     return rows
 
 
-def bench_ppo(mode: str, backend: str, steps: int, env_id: str) -> dict:
-    """SB3 PPO training env-steps/s with the baselines' hyperparameters for ``mode``."""
+def bench_ppo(mode: str, steps: int, env_id: str) -> list[dict]:
+    """SB3 PPO training env-steps/s with the baselines' hyperparameters for ``mode``, one model per
+    backend, trained in alternating chunks of one rollout each (so both see the same machine load)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -133,17 +135,22 @@ def bench_ppo(mode: str, backend: str, steps: int, env_id: str) -> dict:
 
     torch.set_num_threads(1)
     hp = load_hyperparams(env_id, mode)
-    env_kwargs = dict(hp.env_kwargs, backend=backend)
-    venv = make_sb3_vec_env(env_id, num_envs=hp.n_envs, seed=0, **env_kwargs)
-    if hp.normalize:
-        venv = VecNormalize(venv, **hp.normalize_kwargs)
-    model = PPO(hp.policy, venv, seed=0, verbose=0, device="cpu", policy_kwargs=hp.resolved_policy_kwargs(),
-                **hp.resolved_algo_kwargs())
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    el = time.perf_counter() - t0
-    return {"mode": mode, "backend": backend, "timesteps": int(model.num_timesteps), "seconds": el,
-            "steps_per_s": model.num_timesteps / el, "n_envs": hp.n_envs}
+    models = {}
+    for backend in ("numba", "numpy"):
+        venv = make_sb3_vec_env(env_id, num_envs=hp.n_envs, seed=0, **dict(hp.env_kwargs, backend=backend))
+        if hp.normalize:
+            venv = VecNormalize(venv, **hp.normalize_kwargs)
+        models[backend] = PPO(hp.policy, venv, seed=0, verbose=0, device="cpu",
+                              policy_kwargs=hp.resolved_policy_kwargs(), **hp.resolved_algo_kwargs())
+    chunk = models["numba"].n_steps * hp.n_envs
+    spent = {b: 0.0 for b in models}
+    while min(m.num_timesteps for m in models.values()) < steps:
+        for b, model in models.items():
+            t0 = time.perf_counter()
+            model.learn(total_timesteps=chunk, reset_num_timesteps=False)
+            spent[b] += time.perf_counter() - t0
+    return [{"mode": mode, "backend": b, "timesteps": int(m.num_timesteps), "seconds": spent[b],
+             "steps_per_s": m.num_timesteps / spent[b], "n_envs": hp.n_envs} for b, m in models.items()]
 
 
 _COMPILE_SNIPPET = """
@@ -233,7 +240,7 @@ def main(argv=None) -> int:
         print("| agent | n_envs | numba | numpy | numba / numpy |")
         print("|---|---|---|---|---|")
         for mode in ("torque", "servo"):
-            pair = [bench_ppo(mode, b, a.ppo_steps, a.env) for b in ("numba", "numpy")]
+            pair = bench_ppo(mode, a.ppo_steps, a.env)
             res["ppo"] += pair
             print(f"| {mode} | {pair[0]['n_envs']} | {pair[0]['steps_per_s']:,.0f} | {pair[1]['steps_per_s']:,.0f} | "
                   f"{pair[0]['steps_per_s'] / pair[1]['steps_per_s']:.2f} |", flush=True)
