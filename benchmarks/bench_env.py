@@ -153,6 +153,53 @@ def bench_ppo(mode: str, steps: int, env_id: str) -> list[dict]:
              "steps_per_s": m.num_timesteps / spent[b], "n_envs": hp.n_envs} for b, m in models.items()]
 
 
+def bench_breakdown(env_id: str, seconds: float) -> dict:
+    """Where a numba env step goes (torque mode, zero actions, microseconds): the single env's
+    ``env.step`` split into the kernel call, the rest of ``SwimmerCore.step`` (bookkeeping after
+    the substep loop) and the observation; per body at N = 256 the env step, the kernel and the
+    self-contact check; and one state derivative per body (compiled, blocks of 8)."""
+    from swimenv.model import compiled as cm
+
+    out = {}
+    env = gym.make(env_id, episode_seconds=1e4)
+    env.reset(seed=0)
+    core = env.unwrapped.core
+    a = np.zeros(env.action_space.shape, dtype=np.float32)
+    a2 = np.zeros((1, core.l))
+    alive = np.ones(1, dtype=bool)
+    rngs = [env.unwrapped.np_random]
+    parts = {"env.step": lambda: env.step(a), "core.step": lambda: core.step(a2),
+             "kernel": lambda: core._kernel(core.y, a2, alive, core.prev_u, core.prev_u_valid),
+             "observe": lambda: core.observe(rngs)}
+    res = interleaved([(f, 1, 1.0) for f in parts.values()], seconds)
+    single = {k: 1e6 / r["steps_per_s"] for k, r in zip(parts, res)}
+    out["single_us"] = single
+    N = 256
+    envs = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", episode_seconds=1e4)
+    envs.reset(seed=0)
+    vc = envs.unwrapped.core
+    A = np.zeros((N, vc.l), dtype=np.float32)
+    AN = np.zeros((N, vc.l))
+    aliveN = np.ones(N, dtype=bool)
+    th = vc.y[:, :vc.n].copy()
+    vparts = {"env step": lambda: envs.step(A),
+              "kernel": lambda: vc._kernel(vc.y, AN, aliveN, vc.prev_u, vc.prev_u_valid),
+              "self-contact check": lambda: vc._min_clearance(th)}
+    res = interleaved([(f, 1, 1.0) for f in vparts.values()], seconds)
+    out["vector256_us_per_body"] = {k: 1e6 / r["steps_per_s"] / N for k, r in zip(vparts, res)}
+    m, ch = vc.model, vc.chain
+    vec = cm.pack_chain(ch, m.posture.eta)
+    z = (np.zeros((5, 1, 1)), np.zeros((2, 2, 1)), np.zeros((2, 2, 1, 1)), np.zeros((1, 2)), np.zeros((2, 2)))
+    act = np.asarray(ch.body.actuated, dtype=np.int64)
+    rng = np.random.default_rng(0)
+    y = vc.y + np.concatenate([0.05 * rng.standard_normal((N, ch.n)), rng.standard_normal((N, ch.n)),
+                               np.zeros((N, 4))], axis=1)
+    u = np.zeros((N, vc.l))
+    per, _ = time_loop(lambda: cm.derivative(y, u, vec, *z, act, 0, ch.mass), seconds)
+    out["derivative_us_per_body"] = 1e6 * per / N
+    return out
+
+
 _COMPILE_SNIPPET = """
 import time
 t0, c0 = time.perf_counter(), time.process_time()
@@ -244,6 +291,17 @@ def main(argv=None) -> int:
             res["ppo"] += pair
             print(f"| {mode} | {pair[0]['n_envs']} | {pair[0]['steps_per_s']:,.0f} | {pair[1]['steps_per_s']:,.0f} | "
                   f"{pair[0]['steps_per_s'] / pair[1]['steps_per_s']:.2f} |", flush=True)
+    print("\n# where a numba step goes (torque mode), microseconds\n")
+    res["breakdown"] = bd = bench_breakdown(a.env, a.seconds)
+    sg = bd["single_us"]
+    rest = sg["env.step"] - sg["core.step"] - sg["observe"]
+    print(f"single env: env.step {sg['env.step']:.1f} = kernel {sg['kernel']:.1f} "
+          f"({sg['kernel'] / sg['env.step']:.0%}) + rest of core.step {sg['core.step'] - sg['kernel']:.1f} "
+          f"({(sg['core.step'] - sg['kernel']) / sg['env.step']:.0%}) + observe {sg['observe']:.1f} "
+          f"({sg['observe'] / sg['env.step']:.0%}) + validation, info, wrappers {rest:.1f} ({rest / sg['env.step']:.0%})")
+    vb = bd["vector256_us_per_body"]
+    print("vector env N=256, per body: " + ", ".join(f"{k} {v:.2f}" for k, v in vb.items()))
+    print(f"one state derivative of eq. (1), compiled, per body (N=256): {bd['derivative_us_per_body']:.2f}")
     print("\n# numba compile time: first gym.make + reset + step in a fresh process (after the imports)\n")
     res["compile"] = cp = bench_compile()
     print("| numba cache | imports, wall (s) | first env, wall (s) | first env, CPU time of the process (s) |")
