@@ -51,18 +51,22 @@ class Config:
     costs: tuple = ("power", "bending_rate", "torque_rate")
     speed: float = -0.1
     k_high: int = 5
-    max_iter_high: int = 150  # SLSQP iterations of the K = k_high search (its KKT residual is reported)
+    max_iter_high: int = 400  # SLSQP iterations of the K = k_high search (its KKT residual is reported)
     clearances: tuple = (0.25, 0.5, 0.75, 1.0)  # link lengths, for the dependence study (Jellyfish power)
     out_md: str = "experiments/results/nonlinear_optimum.md"
     out_json: str = "experiments/results/nonlinear_optimum.json"
     figure: str = "docs/figures/nonlinear_optimum_fig3.png"
     quick: bool = False
+    render: bool = False
 
 
 def parse() -> Config:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="Jellyfish power only, K <= 2 (a few minutes)")
+    ap.add_argument("--render", action="store_true", help="only rewrite the markdown from the JSON of a finished run")
     a = ap.parse_args()
+    if a.render:
+        return Config(quick=a.quick, render=True)
     if a.quick:
         return Config(bodies=(("Jellyfish", "u"),), costs=("power",), k_high=2, clearances=(0.5,), quick=True,
                       out_md="experiments/results/nonlinear_optimum_quick.md",
@@ -100,6 +104,11 @@ def gait_row(name, g, paper_phi, posture):
     return r
 
 
+def infeasible(e) -> str:
+    v = float(e["violation"])
+    return "" if v <= 1e-3 else f" (infeasible: constraint violation {v:.2g})"
+
+
 def write_md():
     chk = results["checks"]
     seconds = results.get("seconds", time.perf_counter() - t_start)
@@ -128,7 +137,7 @@ def write_md():
     for key, ends in results["starts"].items():
         lines.append(f"- {key}: " + "; ".join(
             f"{e['name']}: {e['mean_cost']:.5g} at omega {e['omega']:.2f}{' (mirror symmetric)' if e['mirror_symmetric'] else ''}"
-            for e in ends))
+            f"{infeasible(e)}" for e in ends))
     lines += ["", "## Checks", ""]
     for k, v in chk.items():
         lines.append(f"- {k}: {v}")
@@ -139,6 +148,11 @@ def write_md():
 
 
 results = {"config": asdict(cfg), "tables": {}, "starts": {}, "checks": {}}
+if cfg.render:
+    with open(cfg.out_json) as fh:
+        results = json.load(fh)
+    write_md()
+    raise SystemExit(0)
 phasors = {}
 for body_name, posture_name in cfg.bodies:
     posture = make_posture(posture_name, BodyParams(), cfg.speed)

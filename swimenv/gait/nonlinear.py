@@ -263,23 +263,33 @@ class _Programme:
     def df(self, z):
         return self.evaluate(z)[1]["cost"] / self.cost_scale
 
-    def eq(self, z):
-        v, _, _ = self.evaluate(z)
-        out = [(v["vx"] - self.target) / abs(self.target)]
-        if not self.symmetric:
-            out += [v["vy"] / abs(self.target)]
-            if self.prob.nonlinear:  # the bilinear body has no free rotation: alpha is periodic by construction
-                out += [v["rho"] / self.omega_scale]
-        return np.array(out)
-
-    def deq(self, z):
-        _, g, _ = self.evaluate(z)
+    def _eq_all(self, z):
+        v, g, _ = self.evaluate(z)
+        vals = [(v["vx"] - self.target) / abs(self.target)]
         rows = [g["vx"] / abs(self.target)]
         if not self.symmetric:
+            vals += [v["vy"] / abs(self.target)]
             rows += [g["vy"] / abs(self.target)]
-            if self.prob.nonlinear:
+            if self.prob.nonlinear:  # the bilinear body has no free rotation: alpha is periodic by construction
+                vals += [v["rho"] / self.omega_scale]
                 rows += [g["rho"] / self.omega_scale]
-        return np.array(rows)
+        return np.array(vals), np.array(rows)
+
+    def drop_identities(self, z) -> None:
+        """Drop the across-speed and turning constraints where a symmetry makes them hold identically
+        (zero value and gradient, e.g. one harmonic on the straight chain): SLSQP needs independent rows."""
+        vals, rows = self._eq_all(z)
+        keep = (np.abs(vals) > 1e-12) | (np.linalg.norm(rows, axis=1) > 1e-9)
+        keep[0] = True
+        self._keep = keep
+
+    def eq(self, z):
+        vals = self._eq_all(z)[0]
+        return vals[getattr(self, "_keep", np.ones(vals.size, bool))]
+
+    def deq(self, z):
+        rows = self._eq_all(z)[1]
+        return rows[getattr(self, "_keep", np.ones(rows.shape[0], bool))]
 
     # ------------------------------------------------------------ shape-only constraints
     def _joints(self, p):
@@ -577,6 +587,10 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
         c_scale = abs(paper.mean_cost)
         prog = _Programme(prob, target, rules, amplitude_bound, symmetric, Mg, omega_scale=w, cost_scale=c_scale)
         z0 = prog.z_of(prob.join(ph, w))
+        try:
+            prog.drop_identities(z0)
+        except PeriodicSolveError:
+            return None
         cons = [{"type": "eq", "fun": prog.eq, "jac": prog.deq},
                 {"type": "ineq", "fun": prog.ineq, "jac": prog.dineq}]
         try:
