@@ -189,3 +189,19 @@ def test_wall_time_checkpoints_between_rollouts(tmp_path):
     steps = [c["num_timesteps"] for c in checkpoint_candidates(out)[0]]
     assert steps == [384, 256]  # 128 and 256 were taken (only the two newest kept), 384 at the end
     assert all(s % 128 == 0 for s in steps)  # rollout boundaries (2 bodies x 64 steps)
+
+
+def test_self_contact_ends_count_as_terminations_in_the_metrics():
+    import numpy as np
+
+    from swimenv.rl.evaluate import episode_metrics, summarize
+
+    T, dt = 40, 1e-3  # an episode that ended by self-contact after 40 ms, inside the 0.5 s transient
+    tr = {k: np.zeros(T) for k in ("cost_rate", "v_x", "v_y", "heading", "power", "positive_power", "reward")}
+    tr.update(phi=np.zeros((T, 3)), diverged=False, self_contact=True)
+    m = episode_metrics(tr, dt, -0.1, transient=0.5)
+    assert m.self_contact and not m.success and np.isnan(m.v_x)
+    import dataclasses
+
+    s = summarize([m, dataclasses.replace(m, self_contact=False, diverged=True)])
+    assert s["diverged_rate"] == 0.5 and s["self_contact_rate"] == 0.5 and s["terminated_rate"] == 1.0

@@ -28,11 +28,12 @@ key                    meaning (SI units)
 
 Each has a ``*_sd`` twin (population sd over episodes; for ``joint_amplitudes`` a list). Extra
 keys: ``joint_phases`` (rad, relative to the joint of largest amplitude, unwrapped along the
-body), ``net_power`` (mean joint power of Table I, W), ``diverged_rate``, ``episode_reward``,
+body), ``net_power`` (mean joint power of Table I, W), ``diverged_rate``, ``self_contact_rate``
+(episodes ended by the env's self-contact rule), ``terminated_rate`` (by either), ``episode_reward``,
 ``episodes``, ``transient``, ``window``, ``target_speed``, ``env_id``, ``env_kwargs``, ``policy``,
 ``control_dt`` and ``rk4_step`` (the integrator step the metrics were measured with, s).
-Episodes that diverge before the end of the transient contribute NaN to the physical metrics
-(the means skip them) and count as failures.
+Episodes that end (diverge or touch themselves) before the end of the transient contribute NaN
+to the physical metrics (the means skip them) and count as failures.
 """
 
 from __future__ import annotations
@@ -127,6 +128,7 @@ class EpisodeMetrics:
     diverged: bool
     episode_reward: float
     length: float
+    self_contact: bool = False
 
 
 def episode_metrics(trace: dict, dt: float, target_speed: float, transient: float = TRANSIENT_SECONDS) -> EpisodeMetrics:
@@ -138,12 +140,13 @@ def episode_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     T = len(trace["v_x"])
     k0 = int(round(transient / dt))
     diverged = bool(trace.get("diverged", False))
+    contact = bool(trace.get("self_contact", False))
     J = np.asarray(trace["phi"]).shape[1]
     reward = float(np.sum(trace["reward"]))
     if T - k0 < 2:
         nan = float("nan")
         return EpisodeMetrics(nan, nan, nan, nan, nan, False, nan, np.full(J, np.nan), np.full(J, np.nan),
-                              nan, nan, diverged, reward, T * dt)
+                              nan, nan, diverged, reward, T * dt, contact)
     sl = slice(k0, T)
     mc = float(np.mean(trace["cost_rate"][sl]))
     vx = float(np.mean(trace["v_x"][sl]))
@@ -151,7 +154,7 @@ def episode_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     hd = np.unwrap(np.asarray(trace["heading"][sl], dtype=float))
     drift = float((hd[-1] - hd[0]) / ((T - k0 - 1) * dt))
     cot = mc / abs(vx) if vx != 0 else float("inf")
-    ok = (not diverged) and abs(vx - target_speed) <= SUCCESS_TOLERANCE * abs(target_speed)
+    ok = (not diverged) and (not contact) and abs(vx - target_speed) <= SUCCESS_TOLERANCE * abs(target_speed)
     w, ph = gait_spectrum(np.asarray(trace["phi"])[sl], dt)
     amp = np.abs(ph)
     if np.all(np.isfinite(ph)) and amp.max() > 0:
@@ -162,7 +165,7 @@ def episode_metrics(trace: dict, dt: float, target_speed: float, transient: floa
         phase = np.full(J, np.nan)
     return EpisodeMetrics(mc, vx, abs(vy), drift, cot, bool(ok), w, amp, phase,
                           float(np.mean(trace["positive_power"][sl])), float(np.mean(trace["power"][sl])),
-                          diverged, reward, T * dt)
+                          diverged, reward, T * dt, contact)
 
 
 def _msd(vals) -> tuple[Any, Any]:
@@ -192,6 +195,10 @@ def summarize(episodes: list[EpisodeMetrics]) -> dict:
     out["joint_phases"], out["joint_phases_sd"] = _msd([e.joint_phases for e in episodes])
     d = np.array([float(e.diverged) for e in episodes])
     out["diverged_rate"] = float(d.mean())
+    # episodes ended by self-contact (the env's second termination rule), and by either
+    c = np.array([float(e.self_contact) for e in episodes])
+    out["self_contact_rate"] = float(c.mean())
+    out["terminated_rate"] = float(np.mean([float(e.diverged or e.self_contact) for e in episodes]))
     out["episodes"] = len(episodes)
     return out
 
@@ -218,6 +225,7 @@ class _Recorder:
         self.buf = [{k: [] for k in self.KEYS + ("reward", "phi")} for _ in range(n)]
         self.done = np.zeros(n, dtype=bool)
         self.diverged = np.zeros(n, dtype=bool)
+        self.contact = np.zeros(n, dtype=bool)
 
     def add(self, raw_obs_before: np.ndarray, rewards, dones, infos) -> None:
         for i in range(self.n):
@@ -237,6 +245,7 @@ class _Recorder:
             if dones[i]:
                 self.done[i] = True
                 self.diverged[i] = bool(info.get("diverged", False))
+                self.contact[i] = bool(info.get("self_contact", False))
 
     def traces(self) -> list[dict]:
         out = []
@@ -244,6 +253,7 @@ class _Recorder:
             tr = {k: np.asarray(v, dtype=float) for k, v in b.items() if k != "phi"}
             tr["phi"] = np.asarray(b["phi"], dtype=float).reshape(-1, self.J)
             tr["diverged"] = bool(self.diverged[i])
+            tr["self_contact"] = bool(self.contact[i])
             out.append(tr)
         return out
 

@@ -262,6 +262,7 @@ def _callbacks():
                 tr = {k: np.asarray(v, dtype=float) for k, v in b.items() if k != "phi"}
                 tr["phi"] = np.asarray(b["phi"]).reshape(-1, self.n_joints)
                 tr["diverged"] = bool(info.get("diverged", False))
+                tr["self_contact"] = bool(info.get("self_contact", False))
                 self._eps.append(episode_metrics(tr, self.dt, self.target_speed, self.transient))
                 del self._buf[i]
 
