@@ -110,9 +110,19 @@ def feedforward_torque(model: Chain | BilinearModel, ref: GaitReference, t, v, b
     """
     if backend not in ("numba", "numpy"):
         raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
-    th, dth, ddth = ref.at(t)
-    v = np.atleast_2d(v)
     fn = _compiled_inverse_dynamics(model) if backend == "numba" else None
+    if fn is not None and type(ref) is GaitReference:  # the reference compiled too
+        from swimenv.model.compiled import reference_states
+
+        hat = ref.scale * np.asarray(ref.theta_hat, dtype=complex)
+        ramp = ref.ramp_periods * ref.period if ref.ramp_periods > 0 else 0.0
+        th, dth, ddth = reference_states(np.require(np.atleast_1d(np.asarray(t, dtype=float)), requirements=("C", "W")),
+                                         np.require(ref.eta, dtype=float, requirements=("C", "W")),
+                                         np.ascontiguousarray(hat.real), np.ascontiguousarray(hat.imag),
+                                         float(ref.omega), float(ramp))
+    else:
+        th, dth, ddth = ref.at(t)
+    v = np.atleast_2d(v)
     if fn is not None:
         def f(x):  # C-contiguous, writeable float64: one compiled signature (numba types read-only arrays apart)
             return np.require(x, dtype=float, requirements=("C", "W"))

@@ -116,6 +116,11 @@ def test_inverse_dynamics_kernel_matches_numpy(dynamics):
     ref_gait = GaitReference(m.posture.eta, np.asarray(gait.theta_phasor), gait.omega, 1.0, 1.0)
     t = np.linspace(0.0, 0.3, N)
     model = m.bilinear if dynamics == "bilinear" else ch
+    th_c, dth_c, ddth_c = cm.reference_states(t, ref_gait.eta, np.ascontiguousarray(ref_gait.theta_hat.real),
+                                              np.ascontiguousarray(ref_gait.theta_hat.imag), ref_gait.omega,
+                                              ref_gait.period)
+    for a, b in zip((th_c, dth_c, ddth_c), ref_gait.at(t)):  # the reference itself, ramp included (t < 1 period)
+        assert np.abs(a - b).max() <= 1e-13 * np.abs(b).max()
     uf = feedforward_torque(model, ref_gait, t, v)
     uf_np = feedforward_torque(model, ref_gait, t, v, backend="numpy")
     assert np.abs(uf - uf_np).max() <= 1e-13 * np.abs(uf_np).max()
@@ -273,7 +278,7 @@ def test_torque_rate_servo_mode_sees_the_torque_inside_the_period(backend):
     rng = np.random.default_rng(9)
     ref_core = SwimmerCore(SwimmerConfig(backend="numpy", cost="torque_rate", action_mode="servo"), 1)
     S, h = core.cfg.substeps, core.h
-    prev_ubar, valid = None, False
+    prev_ubar, prev_mean, valid = None, None, False
     seen_inside = 0.0
     for _ in range(6):
         a = rng.uniform(-0.5, 0.5, (1, 17))

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["COST_CODES", "pack_chain", "pack_bilinear", "control_step", "derivative", "inverse_dynamics_nonlinear",
-           "inverse_dynamics_bilinear", "min_clearance"]
+           "inverse_dynamics_bilinear", "reference_states", "min_clearance"]
 
 _JIT = dict(cache=True, error_model="numpy", boundscheck=False, nogil=True)
 
@@ -797,6 +797,34 @@ def derivative(y, u, vec, mats, C1, C2, E0, C0, act, dyn, mass):
         for bb in range(nb):
             out[b0 + bb] = DY[bb]
     return out
+
+
+@njit(**_JIT)
+def reference_states(t, eta, hat_re, hat_im, omega, ramp):
+    """theta*, theta*_dot, theta*_ddot (N, n) of :class:`swimenv.expert_core.GaitReference` at
+    times t (N,): eta + s(t) Re[theta_hat e^{j omega t}] (the amplitude scale folded into the
+    phasor), s the C^2 smootherstep over ``ramp`` seconds (ramp <= 0: no ramp)."""
+    N = t.shape[0]
+    n = eta.shape[0]
+    th, dth, ddth = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
+    w2 = omega * omega
+    for b in range(N):
+        co = math.cos(omega * t[b])
+        si = math.sin(omega * t[b])
+        s, ds, dds = 1.0, 0.0, 0.0
+        if ramp > 0.0:
+            x = min(max(t[b] / ramp, 0.0), 1.0)
+            s = x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+            ds = 30.0 * x * x * (1.0 - x) ** 2 / ramp
+            dds = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (ramp * ramp)
+        for i in range(n):
+            g = hat_re[i] * co - hat_im[i] * si  # Re[theta_hat e^{j w t}]
+            dg = -omega * (hat_re[i] * si + hat_im[i] * co)
+            ddg = -w2 * g
+            th[b, i] = eta[i] + s * g
+            dth[b, i] = ds * g + s * dg
+            ddth[b, i] = dds * g + 2.0 * ds * dg + s * ddg
+    return th, dth, ddth
 
 
 @njit(**_JIT)
