@@ -106,6 +106,16 @@ def measure_gait_action(env_id: str, action, *, env_kwargs: dict | None = None, 
             "terminated": int(term.sum())}
 
 
+def _same_env(a: dict | None, b: dict) -> bool:
+    """Whether two kwargs dicts make the same env (defaults spelled out or not)."""
+    from swimenv.envs.core import SwimmerConfig
+
+    try:
+        return SwimmerConfig.from_kwargs(**(a or {})) == SwimmerConfig.from_kwargs(**b)
+    except (TypeError, ValueError):
+        return False
+
+
 def cmaes_gait_search(env_id: str, *, env_kwargs: dict | None = None, generations: int = 300, popsize: int = 16,
                       sigma0: float = 0.3, seed: int = 0, out: str | os.PathLike | None = None,
                       eval_episodes: int = 4, log=print) -> GaitSearchResult:
@@ -148,7 +158,7 @@ def cmaes_gait_search(env_id: str, *, env_kwargs: dict | None = None, generation
                 es, state = saved["es"], saved["state"]
             except Exception as exc:  # noqa: BLE001 - name the file and the fix
                 raise ValueError(f"{ck} is unreadable ({type(exc).__name__}); delete it to restart the search") from exc
-            if saved.get("env_id") != env_id or saved.get("env_kwargs") != kw or saved.get("popsize") != popsize:
+            if saved.get("env_id") != env_id or not _same_env(saved.get("env_kwargs"), kw) or saved.get("popsize") != popsize:
                 raise ValueError(f"{ck} belongs to another search ({saved.get('env_id')}, {saved.get('env_kwargs')}, "
                                  f"popsize {saved.get('popsize')}); use another out folder")
             log(f"resumed at generation {state['generation']} from {ck}")

@@ -1,0 +1,131 @@
+"""Does a black-box search on the per-stroke gait interface find the optimum? (issue 12, item 2)
+
+Single file, CleanRL style: one :class:`Config`, every setting a command-line flag.
+
+    python experiments/gait_interface.py            # resumable; skips searches already done
+    python experiments/gait_interface.py --report-only
+
+For each cell (Jellyfish, power, nonlinear and bilinear dynamics) and seed, CMA-ES
+(:func:`swimenv.rl.blackbox.cmaes_gait_search`) searches one constant action of
+``action_mode="gait"``: an open-loop K = 1 gait that the env's tracking layer realises stroke after
+stroke, starting from the zero action (no stroke), so nothing of the optimum is given. Its result
+is measured on fresh episodes (steady strokes) and compared with the yardstick of that dynamics
+under the env's rules: the least-cost periodic gait of :func:`swimenv.gait.nonlinear.solve_nonlinear_gait`
+(the ``expert-optimal`` reference), and the paper's optimum (Theorem 1, c_ref). A result more than
+5% off the target speed is marked and does not count as reaching the optimum.
+
+Outputs: ``experiments/results/gait_interface.md`` / ``.json``; the searches' state, history and
+result in ``experiments/runs/gait-cmaes/<env>/<cost>/<dynamics>/seed<k>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+@dataclass
+class Config:
+    cells: tuple[str, ...] = ("swimenv/Jellyfish-v0:power:nonlinear", "swimenv/Jellyfish-v0:power:bilinear")
+    """cells as env_id:cost:dynamics"""
+    seeds: tuple[int, ...] = (0,)
+    generations: int = 600
+    popsize: int = 32
+    sigma0: float = 0.2
+    eval_episodes: int = 4
+    runs: str = str(HERE / "runs" / "gait-cmaes")
+    out: str = str(HERE / "results")
+    report_only: bool = False
+
+
+def parse_args(argv=None) -> Config:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    for f in fields(Config):
+        name = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            p.add_argument(name, action="store_true")
+        elif "tuple" in str(f.type):
+            p.add_argument(name, nargs="+", type=int if "int" in str(f.type) else str, default=list(f.default))
+        else:
+            typ = {"int": int, "float": float}.get(str(f.type), str)
+            p.add_argument(name, type=typ, default=f.default)
+    a = p.parse_args(argv)
+    return Config(**{f.name: (tuple(getattr(a, f.name)) if "tuple" in str(f.type) else getattr(a, f.name))
+                     for f in fields(Config)})
+
+
+def yardstick(env_id: str, cost: str, dynamics: str) -> dict:
+    """The optimum of that dynamics under the env's rules, and the paper's c_ref."""
+    import gymnasium as gym
+
+    import swimenv  # noqa: F401
+    from swimenv.expert import optimal_gait_of
+
+    env = gym.make(env_id, cost=cost, dynamics=dynamics)
+    core = env.unwrapped.core
+    out = {"optimum_cost": float("nan"), "optimum_omega": float("nan"), "optimum_note": "",
+           "c_ref": float(core.model.c_ref), "target_speed": float(core.cfg.target_speed)}
+    try:
+        g = optimal_gait_of(core)
+        out.update(optimum_cost=float(g.mean_cost), optimum_omega=float(g.omega))
+    except ValueError as exc:  # GaitError / UnreachableTargetError: reported, the search still runs
+        out["optimum_note"] = f"{type(exc).__name__}: {exc}"
+        print(f"[{env_id}:{cost}:{dynamics}] no yardstick: {out['optimum_note']}", flush=True)
+    return out
+
+
+def main(argv=None) -> int:
+    cfg = parse_args(argv)
+    from swimenv.rl.blackbox import cmaes_gait_search
+
+    t0 = time.time()
+    rows = []
+    for cell in cfg.cells:
+        env_id, cost, dyn = cell.split(":")
+        ref = yardstick(env_id, cost, dyn)
+        for seed in cfg.seeds:
+            d = Path(cfg.runs) / env_id.split("/")[-1] / cost / dyn / f"seed{seed}"
+            done = (d / "result.json").exists() and json.loads((d / "result.json").read_text())["generations"] >= cfg.generations
+            if cfg.report_only or done:
+                if not (d / "result.json").exists():
+                    continue
+                res = json.loads((d / "result.json").read_text())
+            else:
+                print(f"[{cell} seed {seed}] CMA-ES, {cfg.generations} generations of {cfg.popsize}", flush=True)
+                res = asdict(cmaes_gait_search(env_id, env_kwargs={"cost": cost, "dynamics": dyn},
+                                               generations=cfg.generations, popsize=cfg.popsize, sigma0=cfg.sigma0,
+                                               seed=seed, out=d, eval_episodes=cfg.eval_episodes,
+                                               log=lambda s, c=cell: print(f"[{c}] {s}", flush=True)))
+            on_target = abs(res["v_x"] - ref["target_speed"]) <= 0.05 * abs(ref["target_speed"])
+            rows.append({"cell": cell, "seed": seed, "generations": res["generations"], "episodes": res["evaluations"],
+                         "minutes": res["seconds"] / 60, "v_x": res["v_x"], "on_target": on_target,
+                         "mean_cost": res["mean_cost"], "cost_vs_optimum": res["mean_cost"] / ref["optimum_cost"],
+                         "cost_vs_paper": res["mean_cost"] / ref["c_ref"], "omega": res["omega"],
+                         "peak_phasor": res["peak_phasor"], "terminated": res["terminated"], **ref})
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "gait_interface.json").write_text(json.dumps(rows, indent=1))
+    lines = ["| cell | seed | generations | episodes | min | v_x (mm/s) | ±5% | mean cost (mW) | / optimum | "
+             "/ paper c_ref | ω (rad/s) | optimum ω | peak phasor (rad) |", "|" + "---|" * 13]
+    for r in rows:
+        lines.append(f"| {r['cell']} | {r['seed']} | {r['generations']} | {r['episodes']:,} | {r['minutes']:.0f} | "
+                     f"{1e3 * r['v_x']:.1f} | {'yes' if r['on_target'] else 'NO'} | {1e3 * r['mean_cost']:.3f} | "
+                     f"{r['cost_vs_optimum']:.3f} | {r['cost_vs_paper']:.3f} | {r['omega']:.1f} | "
+                     f"{r['optimum_omega']:.1f} | {r['peak_phasor']:.2f} |")
+    table = "\n".join(lines)
+    (out / "gait_interface.md").write_text(table + "\n")
+    print(table)
+    print(f"done in {(time.time() - t0) / 60:.1f} min")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
