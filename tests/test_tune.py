@@ -56,7 +56,8 @@ def test_two_workers_share_one_study(tmp_path):
     hp = load_hyperparams("swimenv/Jellyfish-v0", "torque", path=tmp_path / res["config_out"], cost="power")
     assert hp.key == "swimenv/Jellyfish-v0:torque:power"
     assert hp.policy_kwargs["log_std_init"] == -3.5  # the entry's initial noise is kept
-    assert hp.algo_kwargs["n_steps"] == 32 and hp.algo_kwargs["batch_size"] == 32
+    # batch 2^5 = 32 is raised to the floor of 64, which is also the rollout (32 steps x 2 envs)
+    assert hp.algo_kwargs["n_steps"] == 32 and hp.algo_kwargs["batch_size"] == 64
 
 
 def test_bad_arguments_are_refused(tmp_path):

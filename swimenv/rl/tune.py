@@ -17,8 +17,9 @@ What this layer adds, and why:
   - ``log_std_init`` of the entry is kept (rl-zoo's sampler replaces ``policy_kwargs`` whole):
     larger initial action noise spins the light links past 300 rad/s and kills every episode
     (``baselines/README.md``), so a trial without it measures nothing;
-  - ``batch_size`` is capped at the rollout size ``n_steps x n_envs`` (SB3 truncates the last
-    minibatch otherwise).
+  - ``batch_size`` is kept in [64, rollout size ``n_steps x n_envs``]: SB3 truncates the last
+    minibatch above the rollout, and rl-zoo's lower end (4) with its 20 epochs makes one trial of
+    16k steps run for over 10 minutes here (an early `swimenv tune` run stalled on it).
 * **The best trial as an entry** in our format (``<id>:<mode>:<cost>``, with ``policy_kwargs`` as a
   Python-expression string), ready for ``swimenv train --config FILE``.
 
@@ -44,6 +45,7 @@ from swimenv.rl.config import default_config_path
 __all__ = ["TuneResult", "tune", "best_entry", "TUNE_MODES"]
 
 TUNE_MODES = ("torque", "servo")
+MIN_BATCH = 64  # smallest PPO minibatch a trial may use (module docstring)
 WORKER_ID = f"{socket.gethostname()}:{os.getpid()}"
 
 
@@ -114,7 +116,7 @@ def _adjust(sampled: dict, log_std: float | None, n_envs: int) -> dict:
     if log_std is not None:
         out["policy_kwargs"] = {"log_std_init": log_std, **dict(out.get("policy_kwargs") or {})}
     if "batch_size" in out and "n_steps" in out:
-        out["batch_size"] = int(min(out["batch_size"], out["n_steps"] * n_envs))
+        out["batch_size"] = int(min(max(out["batch_size"], MIN_BATCH), out["n_steps"] * n_envs))
     return out
 
 
