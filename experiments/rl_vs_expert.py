@@ -59,6 +59,9 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 JELLY, LEECH = "swimenv/Jellyfish-v0", "swimenv/Leech-v0"
 AGENTS = ("torque", "servo", "residual")
+# the reference rows of every cell: the paper's gait tracked, amplitude-matched, and the least-cost
+# periodic gait of the cell's dynamics under the env's rules (issue 10)
+EXPERTS = ("expert", "expert-matched", "expert-optimal")
 
 
 @dataclass
@@ -136,7 +139,7 @@ class Cell:
     env_id: str
     cost: str
     dynamics: str
-    agent: str  # torque | servo | residual | expert | expert-matched
+    agent: str  # torque | servo | residual | expert | expert-matched | expert-optimal
 
     @property
     def group(self) -> tuple[str, str, str]:
@@ -196,7 +199,7 @@ def evaluate_to(path: Path, policy: str, env_id: str, env_overrides: dict, episo
     res = evaluate_policy_spec(policy, env_id, episodes=episodes, seed=1000, env_overrides=env_overrides,
                                return_traces=True)
     traces = res.pop("traces")
-    res["policy"] = _rel(policy) if policy not in ("expert", "expert-matched") else policy
+    res["policy"] = _rel(policy) if policy not in EXPERTS else policy
     period = 2 * math.pi / res["expert_reference"]["gait_omega"]
     res["speed_trace"] = _trace_summary(traces[0], res["control_dt"], period)
     write_json_atomic(path, res)
@@ -210,15 +213,27 @@ def run_job(job: dict) -> None:
     torch.set_num_threads(1)
     kind = job["kind"]
     if kind == "expert":
+        from swimenv.gait.lemma import GaitError
+
         d = Path(job["dir"])
         failed = False
-        for pol in ("expert", "expert-matched"):
+        for pol in EXPERTS:
             p = d / f"{pol}.json"
             if not evaluation_current(p):
                 t0 = time.perf_counter()
                 try:
                     evaluate_to(p, pol, job["env_id"], {"cost": job["cost"], "dynamics": job["dynamics"]},
                                 job["episodes"])
+                except GaitError as exc:  # no optimum under the env's rules (e.g. bilinear): recorded, not retried
+                    from swimenv.envs.core import SwimmerConfig
+                    from swimenv.rl.evaluate import write_json_atomic
+
+                    kw = {"cost": job["cost"], "dynamics": job["dynamics"]}
+                    write_json_atomic(p, {"policy": pol, "unavailable": f"{type(exc).__name__}: {exc}",
+                                          "env_kwargs": kw, "rk4_step": SwimmerConfig.rk4_step_of(kw)})
+                    print(f"[{job['env_id']} {job['cost']} {job['dynamics']}] {pol}: no such gait "
+                          f"({type(exc).__name__}: {exc})", flush=True)
+                    continue
                 except Exception as exc:  # noqa: BLE001 - report, keep the other expert, retry on rerun
                     failed = True
                     print(f"[{job['env_id']} {job['cost']} {job['dynamics']}] {pol} failed: "
@@ -280,7 +295,7 @@ def cell_done(cfg: Config, cell: Cell, seed: int) -> bool:
 
 def expert_done(cfg: Config, group) -> bool:
     d = Cell(*group, "expert").dir(Path(cfg.runs)).parent
-    return all(evaluation_current(d / f"{p}.json") for p in ("expert", "expert-matched"))
+    return all(evaluation_current(d / f"{p}.json") for p in EXPERTS)
 
 
 def evaluate_job(cfg: Config, cell: Cell, seed: int) -> dict:
@@ -365,7 +380,8 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
     for group in expert_groups(cells):
         env_id, cost, dyn = group
         ed = Cell(*group, "expert").dir(runs).parent
-        experts = {p: _load(ed / f"{p}.json") for p in ("expert", "expert-matched")}
+        experts = {p: _load(ed / f"{p}.json") for p in EXPERTS}
+        experts = {p: (None if ev is not None and "unavailable" in ev else ev) for p, ev in experts.items()}
         for p, ev in experts.items():
             if ev is None:
                 continue
@@ -375,6 +391,8 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
                          "speed_ratio": 1.0 if p == "expert" else _ratio(ev, experts["expert"], "v_x"),
                          "cost_ratio_matched": _ratio(ev, experts["expert-matched"], "mean_cost"),
                          "speed_ratio_matched": _ratio(ev, experts["expert-matched"], "v_x"),
+                         "cost_ratio_optimal": _ratio(ev, experts["expert-optimal"], "mean_cost"),
+                         "speed_ratio_optimal": _ratio(ev, experts["expert-optimal"], "v_x"),
                          "freq_ratio": _ratio(ev, experts["expert"], "gait_frequency"),
                          "profile_similarity": profile_similarity(ev, experts["expert"]), "_evals": [ev]})
         for c in cells:
@@ -399,7 +417,8 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
             shapes = [gait_shape(e) for e in evs]
             for k in ("phase_lag_per_joint", "symmetry"):
                 row[k] = _ms([s[k] for s in shapes])[0]
-            for name, ref in (("", experts["expert"]), ("_matched", experts["expert-matched"])):
+            for name, ref in (("", experts["expert"]), ("_matched", experts["expert-matched"]),
+                              ("_optimal", experts["expert-optimal"])):
                 row[f"cost_ratio{name}"] = _ms([_ratio(e, ref, "mean_cost") for e in evs])[0]
                 row[f"speed_ratio{name}"] = _ms([_ratio(e, ref, "v_x") for e in evs])[0]
             runs_info = [_load(c.dir(runs, s) / "run.json") or {} for s in cfg.seeds]
@@ -430,7 +449,8 @@ def _ratio(ev, ref, key):
 CSV_COLS = ("env", "cost", "dynamics", "agent", "seeds", "timesteps", "train_minutes", "steps_per_second",
             "mean_cost", "mean_cost_sd", "v_x", "v_x_sd", "abs_v_y", "heading_drift", "cost_of_transport",
             "success_rate", "gait_frequency", "positive_power", "net_power", "diverged_rate", "cost_ratio",
-            "speed_ratio", "cost_ratio_matched", "speed_ratio_matched", "freq_ratio", "profile_similarity",
+            "speed_ratio", "cost_ratio_matched", "speed_ratio_matched", "cost_ratio_optimal", "speed_ratio_optimal",
+            "freq_ratio", "profile_similarity",
             "phase_lag_per_joint", "symmetry", "train_rk4_step", "eval_rk4_step")
 
 
@@ -467,13 +487,16 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
              f"{cfg.stage2_timesteps or cfg.timesteps:,} for the other cells (`steps` gives what each got); "
              f"{cfg.eval_episodes} evaluation "
              "episodes per policy; metrics after a 0.5 s start-up transient. Ratios are PPO / expert (the "
-             "paper's gait, tracked) and PPO / speed-matched expert; sd over seeds for PPO, over episodes for "
+             "paper's gait, tracked), PPO / speed-matched expert and PPO / expert-optimal (the least-cost periodic "
+             "gait of that dynamics under the env's rules, tracked; `swimenv.gait.nonlinear`, '–' where the "
+             "optimiser finds none); sd over seeds for PPO, over episodes for "
              "the experts. `sim` = cosine similarity of the complex joint-angle profile to the expert's; "
              "`lag` = phase lag per joint (rad, a travelling wave has a steady lag); `sym` = mirror symmetry "
              "of the amplitude profile (1 = symmetric).", "",
              "| env | cost | dynamics | agent | steps | min | mean cost | v_x (mm/s) | success | diverged | CoT | "
-             "cost/expert | v/expert | cost/matched | v/matched | ω (rad/s) | sim | lag | sym | P+ (mW) |",
-             "|" + "---|" * 20]
+             "cost/expert | v/expert | cost/matched | v/matched | cost/optimal | v/optimal | ω (rad/s) | sim | lag | "
+             "sym | P+ (mW) |",
+             "|" + "---|" * 22]
     for r in clean:
         u, s = unit.get(r["cost"], ("", 1.0))
         mc = f"{_fmt(r['mean_cost'] and r['mean_cost'] * s)} ± {_fmt(r['mean_cost_sd'] and r['mean_cost_sd'] * s, '.2g')} {u}"
@@ -485,6 +508,7 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
             f"{_fmt(r['diverged_rate'], '.2f')} | "
             f"{_fmt(r['cost_of_transport'])} | {_fmt(r['cost_ratio'], '.2f')} | {_fmt(r['speed_ratio'], '.2f')} | "
             f"{_fmt(r['cost_ratio_matched'], '.2f')} | {_fmt(r['speed_ratio_matched'], '.2f')} | "
+            f"{_fmt(r.get('cost_ratio_optimal'), '.2f')} | {_fmt(r.get('speed_ratio_optimal'), '.2f')} | "
             f"{_fmt(r['gait_frequency'], '.1f')} | {_fmt(r['profile_similarity'], '.2f')} | "
             f"{_fmt(r['phase_lag_per_joint'], '.2f')} | {_fmt(r['symmetry'], '.2f')} | "
             f"{_fmt(r['positive_power'] and 1e3 * r['positive_power'])} |")
@@ -507,7 +531,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
 
     out, runs = Path(cfg.out), Path(cfg.runs)
     groups = expert_groups(cells)
-    colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5"}
+    colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3"}
     # learning curves: eval v_x, mean cost (display units) and episode reward vs env steps
     unit = {"power": (1e3, "mW"), "bending_rate": (1.0, "rad²/s²"), "torque_rate": (1e12, "(µN·m)²/s²")}
     fig, axes = plt.subplots(3, len(groups), figsize=(4.2 * len(groups), 9), squeeze=False)
@@ -531,7 +555,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
                         ax.plot([float(r["timesteps"]) for r in rr], [scale * float(r[key]) for r in rr], "o-",
                                 ms=2, color=colors[c.agent], alpha=0.8,
                                 label=f"ppo-{c.agent}" if s == cfg.seeds[0] else None)
-            for p, ls in (("expert", "--"), ("expert-matched", ":")):
+            for p, ls in (("expert", "--"), ("expert-matched", ":"), ("expert-optimal", "-.")):
                 ev = _load(ed / f"{p}.json")
                 k = "episode_reward" if key == "mean_reward" else key
                 if ev and ev.get(k) is not None:
