@@ -21,7 +21,6 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
 
 from swimenv.gait.nonlinear import DEFAULT_STARTS, solve_nonlinear_gait  # noqa: E402
 from swimenv.gait.periodic import PeriodicProblem  # noqa: E402

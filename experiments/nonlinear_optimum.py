@@ -40,7 +40,6 @@ from swimenv.gait.nonlinear import (  # noqa: E402
     solve_nonlinear_gait,
 )
 from swimenv.gait.periodic import PeriodicProblem  # noqa: E402
-from swimenv.gait.solver import _as_bilinear  # noqa: E402
 from swimenv.model import BodyParams, Chain, make_posture  # noqa: E402
 from swimenv.model.contact import TaskRules, min_clearance  # noqa: E402
 

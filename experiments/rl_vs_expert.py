@@ -272,13 +272,16 @@ def run_job(job: dict) -> None:
 
 
 def evaluation_current(path: Path) -> bool:
-    """Whether the evaluation in ``path`` exists and was measured with the integrator step the env
+    """Whether the evaluation in ``path`` exists, was measured with the integrator step the env
     uses today for its action mode (the servo's default RK4 step went from 1 ms to 0.25 ms; older
-    evaluations carry no ``rk4_step`` and are redone, without retraining)."""
+    evaluations carry no ``rk4_step``), and under today's rules (evaluations from before the
+    self-contact rule carry no ``self_contact_rate``). Stale ones are redone, without retraining."""
     from swimenv.envs.core import SwimmerConfig
 
     ev = _load(path)
     if not ev or ev.get("rk4_step") is None:
+        return False
+    if "unavailable" not in ev and "self_contact_rate" not in ev:
         return False
     h = SwimmerConfig.rk4_step_of(ev.get("env_kwargs") or {})
     return abs(ev["rk4_step"] - h) <= 1e-9 * h

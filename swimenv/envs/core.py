@@ -737,7 +737,7 @@ class SwimmerCore:
         Returns a dict of (N,) arrays: reward, terminated, truncated, and the info quantities.
         """
         cfg, n, N = self.cfg, self.n, self.num_envs
-        S, h, dt = cfg.substeps, self.h, self.dt
+        dt = self.dt
         y0 = self.y
         dead = self.diverged | self.contact
         alive = ~dead if active is None else (active & ~dead)

@@ -372,7 +372,7 @@ class PeriodicProblem:
         omega = self.split(p)[1]
         x = self.initial_guess([-0.1, 0.0]) if x0 is None else np.array(x0, dtype=float)
         F = self.residual(sh, omega, x)
-        for it in range(max_iter):
+        for it in range(max_iter):  # noqa: B007 - read after the loop (newton_iterations)
             Jx = self.jacobian_x(sh, omega, x)
             lu = sla.lu_factor(Jx, check_finite=False)
             dx = sla.lu_solve(lu, F, check_finite=False)
@@ -436,7 +436,7 @@ class PeriodicProblem:
         vartheta = theta - eta the link deviations, rotation included (= sum_k |vartheta_hat_k|^2,
         the paper's ||theta_hat||^2 for one harmonic).
         """
-        n, l, M, K = self.n, self.l, self.M, self.K
+        n, l, M = self.n, self.l, self.M
         sh = self.shape(p)
         omega = self.split(p)[1]
         Z = self._kin(sh, omega, x)
