@@ -116,9 +116,13 @@ def test_experiment_redoes_evaluations_from_another_integrator_step(tmp_path):
     p.write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}, "rk4_step": 1e-3}))
     assert not rx.evaluation_current(p)  # the servo's old 1 ms step
     p.write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}, "rk4_step": 2.5e-4}))
+    assert not rx.evaluation_current(p)  # from before the self-contact rule (no self_contact_rate)
+    p.write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}, "rk4_step": 2.5e-4, "self_contact_rate": 0.0}))
     assert rx.evaluation_current(p)
-    p.write_text(json.dumps({"env_kwargs": {"cost": "power"}, "rk4_step": 1e-3}))
+    p.write_text(json.dumps({"env_kwargs": {"cost": "power"}, "rk4_step": 1e-3, "self_contact_rate": 0.0}))
     assert rx.evaluation_current(p)  # torque mode (expert, residual): 1 ms
+    p.write_text(json.dumps({"env_kwargs": {"cost": "power"}, "rk4_step": 1e-3, "unavailable": "no gait"}))
+    assert rx.evaluation_current(p)  # a recorded "no such gait" (expert-optimal on eq. 3) is not retried
     cfg = rx.parse_args(["--runs", str(tmp_path / "runs"), "--timesteps", "100"])
     cell = rx.stage1()[1]
     d = cell.dir(tmp_path / "runs", 0)
@@ -126,7 +130,8 @@ def test_experiment_redoes_evaluations_from_another_integrator_step(tmp_path):
     assert rx.job_for(cfg, cell, 0)["kind"] == "train"
     (d / "result.json").write_text(json.dumps({"num_timesteps": 100}))
     assert rx.job_for(cfg, cell, 0)["kind"] == "evaluate"  # trained, no current evaluation
-    (d / "evaluation.json").write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}, "rk4_step": 2.5e-4}))
+    (d / "evaluation.json").write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}, "rk4_step": 2.5e-4,
+                                                   "self_contact_rate": 0.0}))
     assert rx.job_for(cfg, cell, 0) is None
 
 
