@@ -415,7 +415,7 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
                    "train_minutes": float(np.mean([r["total_seconds"] for r in results]) / 60),
                    "steps_per_second": float(np.mean([r["num_timesteps"] / r["total_seconds"] for r in results]))}
             for k in ("mean_cost", "v_x", "abs_v_y", "heading_drift", "cost_of_transport", "success_rate",
-                      "gait_frequency", "positive_power", "net_power", "diverged_rate"):
+                      "gait_frequency", "positive_power", "net_power", "diverged_rate", "self_contact_rate"):
                 row[k], row[f"{k}_sd"] = _ms([e.get(k) for e in evs])  # sd over seeds
             shapes = [gait_shape(e) for e in evs]
             for k in ("phase_lag_per_joint", "symmetry"):
@@ -438,7 +438,7 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
 def _metrics(ev: dict) -> dict:
     out = {}
     for k in ("mean_cost", "v_x", "abs_v_y", "heading_drift", "cost_of_transport", "success_rate",
-              "gait_frequency", "positive_power", "net_power", "diverged_rate"):
+              "gait_frequency", "positive_power", "net_power", "diverged_rate", "self_contact_rate"):
         out[k], out[f"{k}_sd"] = ev.get(k), ev.get(f"{k}_sd")  # sd over episodes
     return out
 
@@ -451,7 +451,8 @@ def _ratio(ev, ref, key):
 
 CSV_COLS = ("env", "cost", "dynamics", "agent", "seeds", "timesteps", "train_minutes", "steps_per_second",
             "mean_cost", "mean_cost_sd", "v_x", "v_x_sd", "abs_v_y", "heading_drift", "cost_of_transport",
-            "success_rate", "gait_frequency", "positive_power", "net_power", "diverged_rate", "cost_ratio",
+            "success_rate", "gait_frequency", "positive_power", "net_power", "diverged_rate", "self_contact_rate",
+            "cost_ratio",
             "speed_ratio", "cost_ratio_matched", "speed_ratio_matched", "cost_ratio_optimal", "speed_ratio_optimal",
             "freq_ratio", "profile_similarity",
             "phase_lag_per_joint", "symmetry", "train_rk4_step", "eval_rk4_step")
@@ -496,10 +497,10 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
              "the experts. `sim` = cosine similarity of the complex joint-angle profile to the expert's; "
              "`lag` = phase lag per joint (rad, a travelling wave has a steady lag); `sym` = mirror symmetry "
              "of the amplitude profile (1 = symmetric).", "",
-             "| env | cost | dynamics | agent | steps | min | mean cost | v_x (mm/s) | success | diverged | CoT | "
+             "| env | cost | dynamics | agent | steps | min | mean cost | v_x (mm/s) | success | diverged | contact | CoT | "
              "cost/expert | v/expert | cost/matched | v/matched | cost/optimal | v/optimal | ω (rad/s) | sim | lag | "
              "sym | P+ (mW) |",
-             "|" + "---|" * 22]
+             "|" + "---|" * 23]
     for r in clean:
         u, s = unit.get(r["cost"], ("", 1.0))
         mc = f"{_fmt(r['mean_cost'] and r['mean_cost'] * s)} ± {_fmt(r['mean_cost_sd'] and r['mean_cost_sd'] * s, '.2g')} {u}"
@@ -508,7 +509,7 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
             f"| {r['env'].split('/')[-1]} | {r['cost']} | {r['dynamics']} | {r['agent']}{_stale_mark(r)} | "
             f"{r['timesteps']:,} | "
             f"{_fmt(r['train_minutes'], '.1f')} | {mc} | {vx} | {_fmt(r['success_rate'], '.2f')} | "
-            f"{_fmt(r['diverged_rate'], '.2f')} | "
+            f"{_fmt(r['diverged_rate'], '.2f')} | {_fmt(r.get('self_contact_rate'), '.2f')} | "
             f"{_fmt(r['cost_of_transport'])} | {_fmt(r['cost_ratio'], '.2f')} | {_fmt(r['speed_ratio'], '.2f')} | "
             f"{_fmt(r['cost_ratio_matched'], '.2f')} | {_fmt(r['speed_ratio_matched'], '.2f')} | "
             f"{_fmt(r.get('cost_ratio_optimal'), '.2f')} | {_fmt(r.get('speed_ratio_optimal'), '.2f')} | "
