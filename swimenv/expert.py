@@ -139,16 +139,11 @@ class OptimalGaitReference:
 
     def at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(theta*, theta*_dot, theta*_ddot) at times t (N,), each (N, n)."""
-        from swimenv.expert_core import _smootherstep
+        from swimenv.expert_core import ramped
 
         t = np.atleast_1d(np.asarray(t, dtype=float))
         g = self.gait
-        d0, d1, d2 = g.theta(t) - self.eta, g.dtheta(t), g.ddtheta(t)
-        if self.ramp_periods > 0:
-            tr = self.ramp_periods * self.period
-            s, ds, dds = _smootherstep(t / tr)
-            s, ds, dds = s[:, None], ds[:, None] / tr, dds[:, None] / tr**2
-            return self.eta + s * d0, ds * d0 + s * d1, dds * d0 + 2 * ds * d1 + s * d2
+        d0, d1, d2 = ramped(t, self.ramp_periods * self.period, g.theta(t) - self.eta, g.dtheta(t), g.ddtheta(t))
         return self.eta + d0, d1, d2
 
     def feedforward(self, model, t, theta, v, dphasors: np.ndarray | None = None) -> np.ndarray:

@@ -35,6 +35,23 @@ def _smootherstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, ds, dds
 
 
+def ramped(t, ramp_time, g, dg, ddg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """s(t) g(t) and its first two derivatives for the start-up ramp s = smootherstep(t / ramp_time).
+
+    :param t: times (N,); :param ramp_time: ramp length (s), scalar or (N,); 0 means no ramp (s = 1).
+    :param g, dg, ddg: the unramped offset and its derivatives, (N, m) each.
+    """
+    t = np.asarray(t, dtype=float)
+    T = np.broadcast_to(np.asarray(ramp_time, dtype=float), t.shape)
+    on = T > 0
+    Ts = np.where(on, T, 1.0)
+    s, ds, dds = _smootherstep(np.where(on, t / Ts, 1.0))
+    ds = np.where(on, ds / Ts, 0.0)[:, None]
+    dds = np.where(on, dds / Ts**2, 0.0)[:, None]
+    s = s[:, None]
+    return s * g, ds * g + s * dg, dds * g + 2 * ds * dg + s * ddg
+
+
 @dataclass(frozen=True)
 class GaitReference:
     """theta*(t) = eta + s(t) Re[scale * theta_hat e^{j omega t}] (see the module docstring).
@@ -61,12 +78,8 @@ class GaitReference:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         w = self.omega
         e = np.exp(1j * w * t)[:, None] * (self.scale * self.theta_hat)[None, :]
-        g, dg, ddg = np.real(e), np.real(1j * w * e), np.real(-w * w * e)
-        if self.ramp_periods > 0:
-            tr = self.ramp_periods * self.period
-            s, ds, dds = _smootherstep(t / tr)
-            s, ds, dds = s[:, None], ds[:, None] / tr, dds[:, None] / tr**2
-            return self.eta + s * g, ds * g + s * dg, dds * g + 2 * ds * dg + s * ddg
+        g, dg, ddg = ramped(t, self.ramp_periods * self.period, np.real(e), np.real(1j * w * e),
+                            np.real(-w * w * e))
         return self.eta + g, dg, ddg
 
 

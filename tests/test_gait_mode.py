@@ -126,3 +126,24 @@ def test_vector_env_equals_single_envs_and_pickles():
     a = clone.step(acts)
     b = venv.step(acts)
     np.testing.assert_array_equal(a[0], b[0])
+
+
+def test_ramp_helper_derivatives_match_finite_differences():
+    """expert_core.ramped (the start-up ramp shared by the experts and the gait interface): its first
+    and second derivatives are those of s(t) g(t) (central differences, h = 1e-5 s: error ~h^2 |f'''|
+    ~ 1e-6 of the scale here), per-body ramp lengths, and no ramp (length 0) leaves g unchanged."""
+    from swimenv.expert_core import ramped
+
+    w, T = 30.0, np.array([0.2, 0.35, 0.0])
+
+    def g(t):
+        e = np.exp(1j * w * t)[:, None] * np.array([0.3 + 0.1j, -0.2j])[None, :]
+        return np.real(e), np.real(1j * w * e), np.real(-w * w * e)
+
+    t = np.array([0.07, 0.21, 0.1])
+    f, df, ddf = ramped(t, T, *g(t))
+    h = 1e-5
+    fp, fm = ramped(t + h, T, *g(t + h))[0], ramped(t - h, T, *g(t - h))[0]
+    np.testing.assert_allclose(df, (fp - fm) / (2 * h), rtol=0, atol=1e-5)
+    np.testing.assert_allclose(ddf, (fp - 2 * f + fm) / h**2, rtol=0, atol=2e-2)
+    np.testing.assert_array_equal(f[2], g(t)[0][2])  # no ramp

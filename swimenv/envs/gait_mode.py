@@ -38,7 +38,7 @@ import math
 import numpy as np
 
 from swimenv.envs.core import SwimmerConfig, SwimmerCore
-from swimenv.expert_core import _smootherstep, feedforward_torque
+from swimenv.expert_core import feedforward_torque, ramped
 
 __all__ = ["GaitModeCore", "make_core", "gait_action", "gait_from_action", "TRACKING_KP", "TRACKING_KD"]
 
@@ -138,15 +138,9 @@ class GaitModeCore:
         k = np.arange(1, self.K + 1)
         e = phi_hat * np.exp(1j * (k[None, :] * (omega * tau)[:, None]))[:, :, None]  # (N, K, l)
         kw = (k[None, :] * omega[:, None])[:, :, None]
-        g = np.real(e).sum(axis=1)
-        dg = np.real(1j * kw * e).sum(axis=1)
-        ddg = np.real(-(kw ** 2) * e).sum(axis=1)
-        s, ds, dds = _smootherstep(np.where(ramp_T > 0, tau / np.where(ramp_T > 0, ramp_T, 1.0), 1.0))
-        ds = np.where(ramp_T > 0, ds / np.where(ramp_T > 0, ramp_T, 1.0), 0.0)[:, None]
-        dds = np.where(ramp_T > 0, dds / np.where(ramp_T > 0, ramp_T, 1.0) ** 2, 0.0)[:, None]
-        s = s[:, None]
-        phi_eta = self.inner.phi_eta_a
-        return phi_eta + s * g, ds * g + s * dg, dds * g + 2 * ds * dg + s * ddg
+        g, dg, ddg = ramped(tau, ramp_T, np.real(e).sum(axis=1), np.real(1j * kw * e).sum(axis=1),
+                            np.real(-(kw ** 2) * e).sum(axis=1))
+        return self.inner.phi_eta_a + g, dg, ddg
 
     def _torque(self, phi_hat, omega, tau, ramp_T):
         inner = self.inner
