@@ -63,6 +63,26 @@ swimenv/Jellyfish-v0:residual: &residual
         scale: 0.2
         expert: auto   # speed-matched expert on nonlinear dynamics, the paper's gait on bilinear
 
+# The per-stroke gait interface (action_mode="gait", issue 12): one decision per stroke (~0.16-0.25 s),
+# the action a stroke's joint phasors and frequency. gamma 0.9 = a horizon of ~10 strokes (2-2.5 s,
+# the same 2 s as the other modes); 32 bodies x 16 strokes = 512 decisions per rollout. Episodes of
+# 6 s: a 2 s episode's return weights the start-up (the speed average's transient) so much that a
+# gait of 13% more power than the optimum returns as much (-1566 vs -1565, CMA-ES, see README);
+# at 6 s the optimum's return leads it by 25%. log_std_init -1.5: action noise sd 0.22 of the
+# phasor range (0.63 rad), enough to explore, small enough that most strokes stay clear of self-contact.
+swimenv/Jellyfish-v0:gait: &gait
+  <<: *torque
+  env_kwargs: {action_mode: gait, episode_seconds: 6.0}
+  n_envs: 32
+  n_steps: 16
+  batch_size: 128
+  n_epochs: 10
+  gamma: 0.9
+  gae_lambda: 0.95
+  eval_freq: 5000
+  save_freq: 5000
+  policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
 swimenv/Leech-v0:
   <<: *torque
 
@@ -74,6 +94,9 @@ swimenv/Leech-v0:servo:
 
 swimenv/Leech-v0:residual:
   <<: *residual
+
+swimenv/Leech-v0:gait:
+  <<: *gait
 
 # Rate costs. An entry may be keyed "<id>:<mode>:<cost>" (looked up before "<id>:<mode>"); none is
 # shipped, after this was measured. A rate cost (bending rate sum phi_dot^2, torque rate sum

@@ -32,9 +32,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", required=True, help="Gymnasium id, e.g. swimenv/Jellyfish-v0")
     p.add_argument("--cost", default=None, help="Table I cost (env kwarg cost; default: the env's, power)")
     p.add_argument("--algo", default="ppo", choices=["ppo"], help="RL algorithm")
-    p.add_argument("--mode", default="torque", choices=["torque", "servo", "residual"],
-                   help="torque: PPO on joint torques; servo: PPO on servo set points; "
-                        "residual: PPO adds a bounded torque correction to the expert's")
+    p.add_argument("--mode", default="torque", choices=["torque", "servo", "residual", "gait"],
+                   help="torque: the agent sets joint torques; servo: servo set points; "
+                        "residual: a bounded torque correction to the expert's; gait: one stroke's "
+                        "joint phasors and frequency per decision (action_mode='gait')")
     p.add_argument("--timesteps", type=int, default=None, help="env-step budget (default: n_timesteps of the entry)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--out", required=True, help="output directory of the run")

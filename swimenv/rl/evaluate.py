@@ -34,6 +34,13 @@ body), ``net_power`` (mean joint power of Table I, W), ``diverged_rate``, ``self
 ``control_dt`` and ``rk4_step`` (the integrator step the metrics were measured with, s).
 Episodes that end (diverge or touch themselves) before the end of the transient contribute NaN
 to the physical metrics (the means skip them) and count as failures.
+
+**Gait mode** (``action_mode="gait"``, one step per stroke of its own length): a step's info holds
+the means over its ``steps`` control periods, so every mean is weighted by ``steps``, the
+transient is counted in time (the strokes that start after it), ``gait_frequency`` is the
+time-weighted commanded frequency and ``joint_amplitudes`` / ``joint_phases`` are those of the
+time-weighted commanded first-harmonic joint phasors (the tracking layer realises them to ~1e-3 rad,
+tests/test_gait_mode.py): one sample per stroke has no spectrum to take.
 """
 
 from __future__ import annotations
@@ -55,6 +62,7 @@ __all__ = [
     "Rollout",
     "episode_metrics",
     "evaluate_policy_spec",
+    "gait_phasors",
     "gait_spectrum",
     "run_episodes",
     "summarize",
@@ -137,6 +145,8 @@ def episode_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     :param trace: arrays over the steps of the episode: ``cost_rate``, ``v_x``, ``v_y``, ``heading``,
         ``power``, ``positive_power``, ``reward`` (T,), ``phi`` (T, J) joint angles, ``diverged`` (bool).
     """
+    if trace.get("steps") is not None:
+        return _stroke_metrics(trace, dt, target_speed, transient)
     T = len(trace["v_x"])
     k0 = int(round(transient / dt))
     diverged = bool(trace.get("diverged", False))
@@ -157,15 +167,69 @@ def episode_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     ok = (not diverged) and (not contact) and abs(vx - target_speed) <= SUCCESS_TOLERANCE * abs(target_speed)
     w, ph = gait_spectrum(np.asarray(trace["phi"])[sl], dt)
     amp = np.abs(ph)
-    if np.all(np.isfinite(ph)) and amp.max() > 0:
-        ref = int(np.argmax(amp))
-        phase = np.unwrap(np.angle(ph * np.exp(-1j * np.angle(ph[ref]))))
-        phase = phase - phase[ref]
-    else:
-        phase = np.full(J, np.nan)
+    phase = _relative_phases(ph) if np.all(np.isfinite(ph)) else np.full(J, np.nan)
     return EpisodeMetrics(mc, vx, abs(vy), drift, cot, bool(ok), w, amp, phase,
                           float(np.mean(trace["positive_power"][sl])), float(np.mean(trace["power"][sl])),
                           diverged, reward, T * dt, contact)
+
+
+def _relative_phases(ph: np.ndarray) -> np.ndarray:
+    """Phases of harmonics ``ph`` (J,) relative to the largest, unwrapped along the body."""
+    amp = np.abs(ph)
+    if not (np.all(np.isfinite(ph)) and amp.max() > 0):
+        return np.full(ph.shape, np.nan)
+    ref = int(np.argmax(amp))
+    phase = np.unwrap(np.angle(ph * np.exp(-1j * np.angle(ph[ref]))))
+    return phase - phase[ref]
+
+
+def _stroke_metrics(trace: dict, dt: float, target_speed: float, transient: float) -> EpisodeMetrics:
+    """:func:`episode_metrics` of a gait-mode episode: one trace entry per stroke of ``steps``
+    control periods (``dt`` each), means weighted by ``steps``; the window holds the strokes that
+    start at or after ``transient``. ``trace["phasor"]`` (T, J) complex: commanded joint phasors."""
+    w = np.asarray(trace["steps"], dtype=float)
+    T = len(w)
+    diverged = bool(trace.get("diverged", False))
+    contact = bool(trace.get("self_contact", False))
+    J = np.asarray(trace["phi"]).shape[1]
+    reward = float(np.sum(trace["reward"]))
+    t_end = np.cumsum(w) * dt
+    length = float(t_end[-1]) if T else 0.0
+    sel = (t_end - w * dt >= transient - 1e-9 * dt) & (w > 0)
+    nan = float("nan")
+    if sel.sum() < 2:
+        return EpisodeMetrics(nan, nan, nan, nan, nan, False, nan, np.full(J, np.nan), np.full(J, np.nan),
+                              nan, nan, diverged, reward, length, contact)
+    ww = w[sel] / w[sel].sum()
+
+    def mean(key):
+        return float(np.asarray(trace[key], dtype=float)[sel] @ ww)
+
+    mc, vx, vy = mean("cost_rate"), mean("v_x"), mean("v_y")
+    hd = np.unwrap(np.asarray(trace["heading"], dtype=float))
+    i0 = int(np.argmax(sel))
+    h0 = hd[i0 - 1] if i0 > 0 else hd[0]  # heading at the window's start (end of the stroke before)
+    span = float(w[sel].sum() * dt)
+    drift = float((hd[sel][-1] - h0) / span)
+    cot = mc / abs(vx) if vx != 0 else float("inf")
+    ok = (not diverged) and (not contact) and abs(vx - target_speed) <= SUCCESS_TOLERANCE * abs(target_speed)
+    omega = mean("omega") if "omega" in trace else nan
+    if trace.get("phasor") is not None:
+        ph = np.asarray(trace["phasor"])[sel].T @ ww
+        amp, phase = np.abs(ph), _relative_phases(ph)
+    else:
+        amp, phase = np.full(J, np.nan), np.full(J, np.nan)
+    return EpisodeMetrics(mc, vx, abs(vy), drift, cot, bool(ok), omega, amp, phase, mean("positive_power"),
+                          mean("power"), diverged, reward, length, contact)
+
+
+def gait_phasors(core, actions) -> np.ndarray:
+    """The commanded first-harmonic joint phasors (T, J) of gait-mode actions (T, A), or None when
+    ``core`` is not a gait-mode core."""
+    if not hasattr(core, "gait_of") or actions is None or len(actions) == 0:
+        return None
+    a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+    return core.gait_of(a)[0][:, 0, :]
 
 
 def _msd(vals) -> tuple[Any, Any]:
@@ -222,12 +286,12 @@ class _Recorder:
     def __init__(self, n: int, n_joints: int) -> None:
         self.n = n
         self.J = n_joints
-        self.buf = [{k: [] for k in self.KEYS + ("reward", "phi")} for _ in range(n)]
+        self.buf = [{k: [] for k in self.KEYS + ("reward", "phi", "steps", "omega", "action")} for _ in range(n)]
         self.done = np.zeros(n, dtype=bool)
         self.diverged = np.zeros(n, dtype=bool)
         self.contact = np.zeros(n, dtype=bool)
 
-    def add(self, raw_obs_before: np.ndarray, rewards, dones, infos) -> None:
+    def add(self, raw_obs_before: np.ndarray, rewards, dones, infos, actions=None) -> None:
         for i in range(self.n):
             if self.done[i]:
                 continue
@@ -235,6 +299,11 @@ class _Recorder:
             info = infos[i]
             for k in self.KEYS:
                 b[k].append(float(info.get(k, np.nan)))
+            if "steps" in info:  # gait mode: one stroke per step
+                b["steps"].append(float(info["steps"]))
+                b["omega"].append(float(info.get("omega", np.nan)))
+                if actions is not None:
+                    b["action"].append(np.asarray(actions[i], dtype=float))
             b["reward"].append(float(rewards[i]))
             # joint angles at the end of the step: the next observation, or the terminal one
             if dones[i] and info.get("terminal_observation") is not None:
@@ -250,8 +319,11 @@ class _Recorder:
     def traces(self) -> list[dict]:
         out = []
         for i, b in enumerate(self.buf):
-            tr = {k: np.asarray(v, dtype=float) for k, v in b.items() if k != "phi"}
+            tr = {k: np.asarray(v, dtype=float) for k, v in b.items() if k not in ("phi", "steps", "omega", "action")}
             tr["phi"] = np.asarray(b["phi"], dtype=float).reshape(-1, self.J)
+            if b["steps"]:
+                tr["steps"], tr["omega"] = np.asarray(b["steps"]), np.asarray(b["omega"])
+                tr["action"] = np.asarray(b["action"]) if b["action"] else None
             tr["diverged"] = bool(self.diverged[i])
             tr["self_contact"] = bool(self.contact[i])
             out.append(tr)
@@ -275,7 +347,7 @@ def run_episodes(policy, venv, *, raw_obs_fn=None, deterministic: bool = True, m
         action, state = policy.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
         obs, rewards, dones, infos = venv.step(action)
         raw = raw_obs_fn() if raw_obs_fn is not None else obs
-        rec.add(np.asarray(raw), rewards, dones, infos)
+        rec.add(np.asarray(raw), rewards, dones, infos, actions=action)
         starts = np.asarray(dones, dtype=bool)
         steps += 1
         if max_steps is not None and steps >= max_steps:
@@ -419,6 +491,9 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
                          f"use a transient below {(core.max_steps - 2) * dt:g} s or a longer episode_seconds")
     traces = run_episodes(agent, venv, raw_obs_fn=raw_fn, deterministic=deterministic)
     venv.close()
+    for tr in traces:  # gait mode: the commanded joint phasors of each stroke
+        if tr.get("action") is not None:
+            tr["phasor"] = gait_phasors(core, tr["action"])
     eps = [episode_metrics(tr, dt, target, transient) for tr in traces]
     out = summarize(eps)
     out.update(policy=policy, env_id=env_id, mode=mode, env_kwargs=_jsonable(env_kwargs), transient=transient,

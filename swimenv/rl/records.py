@@ -60,7 +60,7 @@ __all__ = [
     "write_json_atomic",
 ]
 
-MODES = ("torque", "servo", "residual")
+MODES = ("torque", "servo", "residual", "gait")
 KEEP_CHECKPOINTS = 2
 MAX_BODIES = 4096  # bodies in one vector env (training batch or evaluation episodes at once)
 EVAL_CSV_FIELDS = ("timesteps", "wall_seconds", "mean_reward", "std_reward", "mean_cost", "v_x", "abs_v_y",
@@ -73,14 +73,29 @@ class RecordError(ValueError):
 
 
 # ---------------------------------------------------------------------------- algorithms and envs
-class _LazyAlgos(dict):
-    def __missing__(self, key):
-        if key == "ppo":
-            from stable_baselines3 import PPO
+_ALGO_PATHS = {"ppo": ("stable_baselines3", "PPO"), "sac": ("stable_baselines3", "SAC"),
+               "td3": ("stable_baselines3", "TD3"), "tqc": ("sb3_contrib", "TQC"),
+               "crossq": ("sb3_contrib", "CrossQ")}
+OFF_POLICY_ALGOS = ("sac", "td3", "tqc", "crossq")  # keep a replay buffer (saved with their checkpoints)
 
-            self[key] = PPO
-            return PPO
-        raise KeyError(f"unknown algorithm {key!r} (supported: ppo)")
+
+class _LazyAlgos(dict):
+    """Algorithm name -> SB3 class, imported on first use (``ALGOS["sac"]``); ``list(ALGOS.names())``."""
+
+    @staticmethod
+    def names() -> tuple[str, ...]:
+        return tuple(_ALGO_PATHS)
+
+    def __contains__(self, key) -> bool:
+        return key in _ALGO_PATHS
+
+    def __missing__(self, key):
+        if key not in _ALGO_PATHS:
+            raise KeyError(f"unknown algorithm {key!r} (supported: {', '.join(_ALGO_PATHS)})")
+        mod, name = _ALGO_PATHS[key]
+        cls = getattr(importlib.import_module(mod), name)
+        self[key] = cls
+        return cls
 
 
 ALGOS: dict[str, Any] = _LazyAlgos()
@@ -142,10 +157,11 @@ def wrap_mode(venv, mode: str, wrappers=()):
 
 
 def mode_env_kwargs(mode: str) -> dict:
-    """The env kwargs a training mode implies (servo agents act through the servo)."""
+    """The env kwargs a training mode implies (servo agents act through the servo, gait agents through
+    the per-stroke gait interface)."""
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    return {"action_mode": "servo" if mode == "servo" else "torque"}
+    return {"action_mode": mode if mode in ("servo", "gait") else "torque"}
 
 
 # ---------------------------------------------------------------------------- JSON

@@ -53,7 +53,7 @@ from typing import Any, Callable
 import numpy as np
 
 from swimenv.rl.config import Hyperparams, load_hyperparams
-from swimenv.rl.evaluate import TRANSIENT_SECONDS, episode_metrics, summarize
+from swimenv.rl.evaluate import TRANSIENT_SECONDS, episode_metrics, gait_phasors, summarize
 from swimenv.rl.records import (
     ALGOS,
     EVAL_CSV_FIELDS,
@@ -251,6 +251,10 @@ def _callbacks():
                                                          "positive_power", "reward", "phi")})
             for k in ("cost_rate", "v_x", "v_y", "heading", "power", "positive_power"):
                 b[k].append(float(info.get(k, np.nan)))
+            if "steps" in info:  # gait mode: a step is a stroke of info["steps"] control periods
+                b.setdefault("steps", []).append(float(info["steps"]))
+                b.setdefault("omega", []).append(float(info.get("omega", np.nan)))
+                b.setdefault("action", []).append(np.asarray(locals_["actions"][i], dtype=float))
             b["reward"].append(float(locals_["reward"]))
             env = self.eval_env
             raw = env.get_original_obs() if hasattr(env, "get_original_obs") else locals_["new_observations"]
@@ -263,6 +267,8 @@ def _callbacks():
                 tr["phi"] = np.asarray(b["phi"]).reshape(-1, self.n_joints)
                 tr["diverged"] = bool(info.get("diverged", False))
                 tr["self_contact"] = bool(info.get("self_contact", False))
+                if "action" in tr:
+                    tr["phasor"] = gait_phasors(_core_of_venv(self.eval_env), tr.pop("action"))
                 self._eps.append(episode_metrics(tr, self.dt, self.target_speed, self.transient))
                 del self._buf[i]
 
@@ -436,7 +442,7 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     """Train (or resume) one agent; see the module docstring for the outputs.
 
     :param env_id: Gymnasium id (``swimenv/Jellyfish-v0`` ...).
-    :param mode: ``torque`` | ``servo`` | ``residual``.
+    :param mode: ``torque`` | ``servo`` | ``residual`` | ``gait`` (the per-stroke gait interface).
     :param cost, dynamics: env kwargs (None: the entry's / env's default).
     :param timesteps: budget (None: the entry's ``n_timesteps``).
     :param env_overrides: further env kwargs (e.g. ``episode_seconds``).
