@@ -81,7 +81,7 @@ swimenv/Jellyfish-v0:gait: &gait
   gae_lambda: 0.95
   eval_freq: 5000
   save_freq: 5000
-  policy_kwargs: "dict(log_std_init=-1.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  policy_kwargs: "dict(log_std_init=-4.0, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
 swimenv/Leech-v0:
   <<: *torque

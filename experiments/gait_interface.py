@@ -36,11 +36,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 class Config:
     cells: tuple[str, ...] = ("swimenv/Jellyfish-v0:power:nonlinear", "swimenv/Jellyfish-v0:power:bilinear")
     """cells as env_id:cost:dynamics"""
-    seeds: tuple[int, ...] = (0,)
-    generations: int = 600
-    popsize: int = 32
     sigma0: float = 0.2
     eval_episodes: int = 4
+    searches: tuple[str, ...] = ("2:600:32:0", "6:300:24:0,1,2")
+    """searches as episode_seconds:generations:popsize:seeds (seeds comma-separated). A 2 s episode's
+    return (the env's default length) weights the start-up's speed penalty ~15%, enough to rank a
+    gait of 13% more power level with the optimum; 6 s episodes rank them apart"""
     runs: str = str(HERE / "runs" / "gait-cmaes")
     out: str = str(HERE / "results")
     report_only: bool = False
@@ -53,7 +54,8 @@ def parse_args(argv=None) -> Config:
         if f.type in ("bool", bool):
             p.add_argument(name, action="store_true")
         elif "tuple" in str(f.type):
-            p.add_argument(name, nargs="+", type=int if "int" in str(f.type) else str, default=list(f.default))
+            typ = int if "int" in str(f.type) else float if "float" in str(f.type) else str
+            p.add_argument(name, nargs="+", type=typ, default=list(f.default))
         else:
             typ = {"int": int, "float": float}.get(str(f.type), str)
             p.add_argument(name, type=typ, default=f.default)
@@ -91,32 +93,40 @@ def main(argv=None) -> int:
     for cell in cfg.cells:
         env_id, cost, dyn = cell.split(":")
         ref = yardstick(env_id, cost, dyn)
-        for seed in cfg.seeds:
-            d = Path(cfg.runs) / env_id.split("/")[-1] / cost / dyn / f"seed{seed}"
-            done = (d / "result.json").exists() and json.loads((d / "result.json").read_text())["generations"] >= cfg.generations
-            if cfg.report_only or done:
-                if not (d / "result.json").exists():
-                    continue
-                res = json.loads((d / "result.json").read_text())
-            else:
-                print(f"[{cell} seed {seed}] CMA-ES, {cfg.generations} generations of {cfg.popsize}", flush=True)
-                res = asdict(cmaes_gait_search(env_id, env_kwargs={"cost": cost, "dynamics": dyn},
-                                               generations=cfg.generations, popsize=cfg.popsize, sigma0=cfg.sigma0,
-                                               seed=seed, out=d, eval_episodes=cfg.eval_episodes,
-                                               log=lambda s, c=cell: print(f"[{c}] {s}", flush=True)))
-            on_target = abs(res["v_x"] - ref["target_speed"]) <= 0.05 * abs(ref["target_speed"])
-            rows.append({"cell": cell, "seed": seed, "generations": res["generations"], "episodes": res["evaluations"],
-                         "minutes": res["seconds"] / 60, "v_x": res["v_x"], "on_target": on_target,
-                         "mean_cost": res["mean_cost"], "cost_vs_optimum": res["mean_cost"] / ref["optimum_cost"],
-                         "cost_vs_paper": res["mean_cost"] / ref["c_ref"], "omega": res["omega"],
-                         "peak_phasor": res["peak_phasor"], "terminated": res["terminated"], **ref})
+        for spec in cfg.searches:
+            eps_s, gens, pop, seeds = spec.split(":")
+            eps, gens, pop = float(eps_s), int(gens), int(pop)
+            for seed in [int(x) for x in seeds.split(",")]:
+                # 2 s episodes (the env's default) in <dynamics>/, others in <dynamics>-<T>s/
+                sub = dyn if eps == 2.0 else f"{dyn}-{eps:g}s"
+                d = Path(cfg.runs) / env_id.split("/")[-1] / cost / sub / f"seed{seed}"
+                kw = {"cost": cost, "dynamics": dyn} if eps == 2.0 else {"cost": cost, "dynamics": dyn, "episode_seconds": eps}
+                done = (d / "result.json").exists() and json.loads((d / "result.json").read_text())["generations"] >= gens
+                if cfg.report_only or done:
+                    if not (d / "result.json").exists():
+                        continue
+                    res = json.loads((d / "result.json").read_text())
+                else:
+                    print(f"[{cell} seed {seed}, {eps:g} s episodes] CMA-ES, {gens} generations of {pop}", flush=True)
+                    res = asdict(cmaes_gait_search(env_id, env_kwargs=kw,
+                                                   generations=gens, popsize=pop, sigma0=cfg.sigma0,
+                                                   seed=seed, out=d, eval_episodes=cfg.eval_episodes,
+                                                   log=lambda s, c=cell: print(f"[{c}] {s}", flush=True)))
+                on_target = abs(res["v_x"] - ref["target_speed"]) <= 0.05 * abs(ref["target_speed"])
+                rows.append({"cell": cell, "seed": seed, "episode_seconds": eps, "popsize": res["evaluations"] // max(1, res["generations"]),
+                             "generations": res["generations"], "episodes": res["evaluations"],
+                             "minutes": res["seconds"] / 60, "v_x": res["v_x"], "on_target": on_target,
+                             "mean_cost": res["mean_cost"], "cost_vs_optimum": res["mean_cost"] / ref["optimum_cost"],
+                             "cost_vs_paper": res["mean_cost"] / ref["c_ref"], "omega": res["omega"],
+                             "peak_phasor": res["peak_phasor"], "terminated": res["terminated"], **ref})
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "gait_interface.json").write_text(json.dumps(rows, indent=1))
-    lines = ["| cell | seed | generations | episodes | min | v_x (mm/s) | ±5% | mean cost (mW) | / optimum | "
-             "/ paper c_ref | ω (rad/s) | optimum ω | peak phasor (rad) |", "|" + "---|" * 13]
+    lines = ["| cell | episode (s) | seed | generations x pop | episodes | min | v_x (mm/s) | ±5% | mean cost (mW) | "
+             "/ optimum | / paper c_ref | ω (rad/s) | optimum ω | peak phasor (rad) |", "|" + "---|" * 14]
     for r in rows:
-        lines.append(f"| {r['cell']} | {r['seed']} | {r['generations']} | {r['episodes']:,} | {r['minutes']:.0f} | "
+        lines.append(f"| {r['cell']} | {r['episode_seconds']:g} | {r['seed']} | {r['generations']} x {r['popsize']} | "
+                     f"{r['episodes']:,} | {r['minutes']:.0f} | "
                      f"{1e3 * r['v_x']:.1f} | {'yes' if r['on_target'] else 'NO'} | {1e3 * r['mean_cost']:.3f} | "
                      f"{r['cost_vs_optimum']:.3f} | {r['cost_vs_paper']:.3f} | {r['omega']:.1f} | "
                      f"{r['optimum_omega']:.1f} | {r['peak_phasor']:.2f} |")

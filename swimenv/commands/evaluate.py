@@ -14,7 +14,9 @@ HELP = ("Evaluate a policy (expert, expert-matched, or a trained model PATH / ru
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--policy", required=True, help="expert | expert-matched | PATH (model .zip or run directory)")
+    p.add_argument("--policy", required=True,
+                   help="expert | expert-matched | expert-optimal | PATH (model .zip, run directory, or a "
+                        "gait search folder: its best constant gait action)")
     p.add_argument("--env", default=None, help="Gymnasium id (default: the run's for a PATH policy)")
     p.add_argument("--dynamics", choices=["nonlinear", "bilinear"], default=None, help="env dynamics")
     p.add_argument("--cost", default=None, help="Table I cost (env kwarg)")

@@ -57,12 +57,14 @@ from swimenv.rl.records import ALGOS, _jsonable, latest_checkpoint, make_venv, w
 
 __all__ = [
     "TRANSIENT_SECONDS",
+    "ConstantGaitPolicy",
     "EpisodeMetrics",
     "PolicyLoadError",
     "Rollout",
     "episode_metrics",
     "evaluate_policy_spec",
     "gait_phasors",
+    "gait_search_result",
     "gait_spectrum",
     "run_episodes",
     "summarize",
@@ -372,6 +374,32 @@ def _core(env):
 
 
 # ---------------------------------------------------------------------------- policy specs
+class ConstantGaitPolicy:
+    """An open-loop gait-interface policy: the same gait action every stroke (e.g. the result of
+    :func:`swimenv.rl.blackbox.cmaes_gait_search`), with SB3's ``predict`` signature."""
+
+    def __init__(self, action) -> None:
+        self.action = np.clip(np.asarray(action, dtype=np.float32).ravel(), -1.0, 1.0)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        return np.tile(self.action, (len(obs), 1)), state
+
+
+def gait_search_result(path: Path) -> dict | None:
+    """The record of a black-box gait search (``result.json`` with ``best_action``) in folder
+    ``path``, or None when ``path`` holds none (a training run, a model file)."""
+    f = Path(path) / "result.json"
+    if not (Path(path).is_dir() and f.is_file() and not (Path(path) / "run.json").exists()):
+        return None
+    try:
+        rec = json.loads(f.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise PolicyLoadError(f"cannot read {f}: {exc}") from None
+    if not isinstance(rec, dict) or "best_action" not in rec:
+        return None
+    return rec
+
+
 def find_run_dir(path: Path) -> Path | None:
     """The training run directory (holding run.json) of a model path, if any."""
     for cand in [path] + list(path.parents)[:3]:
@@ -432,7 +460,9 @@ def load_sb3_model(model_path: Path, algo: str = "ppo", device: str = "cpu"):
 def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: int = 8, seed: int = 0,
                          env_overrides: dict | None = None, transient: float = TRANSIENT_SECONDS,
                          deterministic: bool = True, return_traces: bool = False) -> dict:
-    """Evaluate ``expert``, ``expert-matched`` or a trained model PATH; returns the summary dict.
+    """Evaluate ``expert``, ``expert-matched``, ``expert-optimal``, a trained model PATH (model .zip
+    or run folder) or a black-box gait search's folder (its best constant gait action, see
+    :class:`ConstantGaitPolicy`); returns the summary dict.
 
     :param env_id: the env id (default: the run's, for a PATH policy).
     :param env_overrides: env kwargs that override the run's (``cost``, ``dynamics`` ...).
@@ -459,6 +489,21 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
                  else ExpertPolicy.from_env(venv, matched=(policy == "expert-matched"), best_effort=True))
         raw_fn = None
         mode = env_kwargs.get("action_mode", "torque")
+    elif (search := gait_search_result(Path(policy))) is not None:
+        # a black-box gait search's result: its best constant action, on the env it was searched on
+        env_id = env_id or search.get("env_id")
+        kw = dict(search.get("env_kwargs") or {})
+        if overrides.get("action_mode", "gait") != "gait":
+            raise ValueError(f"{policy} holds a gait-interface action; it cannot act with "
+                             f"action_mode={overrides['action_mode']!r}")
+        env_kwargs = {**kw, **overrides, "action_mode": "gait"}
+        agent = ConstantGaitPolicy(search["best_action"])
+        venv = make_venv(env_id, episodes, seed, env_kwargs)
+        raw_fn = None
+        mode = "gait"
+        if agent.action.shape != venv.action_space.shape:
+            raise PolicyLoadError(f"{policy}: its action has {agent.action.size} entries, the env takes "
+                                  f"{venv.action_space.shape[0]} (gait_harmonics?)")
     else:
         model_path, stats_path, run_dir = resolve_model_path(policy)
         info = load_run_info(run_dir)
