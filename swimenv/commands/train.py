@@ -1,4 +1,5 @@
-"""``swimenv train``: train a PPO agent on a swimmer env (resumable; see :mod:`swimenv.rl.train`)."""
+"""``swimenv train``: train an SB3 agent (PPO, SAC, TD3, TQC, CrossQ) on a swimmer env (resumable; see
+:mod:`swimenv.rl.train`)."""
 
 from __future__ import annotations
 
@@ -8,10 +9,11 @@ import os
 import sys
 
 NAME = "train"
-HELP = ("Train a Stable-Baselines3 agent (PPO) on a swimmer env with the hyperparameters of "
-        "baselines/<algo>.yml (rl-zoo format): native vector env, VecNormalize, evaluation, atomic "
-        "checkpoints (model + normalization statistics side by side), TensorBoard logs; --resume "
-        "continues from the last checkpoint.")
+HELP = ("Train a Stable-Baselines3 agent (PPO, SAC, TD3, TQC or CrossQ; --noise white|pink|gsde) on a "
+        "swimmer env with the hyperparameters of baselines/<algo>.yml (rl-zoo format): native vector env, "
+        "VecNormalize, evaluation, atomic checkpoints (model + normalization statistics + the replay buffer "
+        "of an off-policy algorithm, side by side), TensorBoard logs; --resume continues from the last "
+        "checkpoint.")
 
 
 def parse_kv(items: list[str] | None) -> dict:
@@ -31,7 +33,12 @@ def parse_kv(items: list[str] | None) -> dict:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", required=True, help="Gymnasium id, e.g. swimenv/Jellyfish-v0")
     p.add_argument("--cost", default=None, help="Table I cost (env kwarg cost; default: the env's, power)")
-    p.add_argument("--algo", default="ppo", choices=["ppo"], help="RL algorithm")
+    p.add_argument("--algo", default="ppo", choices=["ppo", "sac", "td3", "tqc", "crossq"],
+                   help="RL algorithm: ppo (on-policy), sac, td3 (SB3), tqc, crossq (sb3-contrib), "
+                        "hyperparameters from baselines/<algo>.yml")
+    p.add_argument("--noise", default="white", choices=["white", "pink", "gsde"],
+                   help="exploration: white (the algorithm's own; TD3: the entry's noise_type/noise_std), "
+                        "pink (1/f noise, pink-noise-rl: sac, tqc, crossq, td3), gsde (use_sde: ppo, sac, tqc)")
     p.add_argument("--mode", default="torque", choices=["torque", "servo", "residual", "gait"],
                    help="torque: the agent sets joint torques; servo: servo set points; "
                         "residual: a bounded torque correction to the expert's; gait: one stroke's "
@@ -70,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
                     config=args.config, env_overrides=parse_kv(args.env_kwarg),
                     hyper_overrides=parse_kv(args.hyper), eval_freq=args.eval_freq, save_freq=args.save_freq,
                     save_seconds=args.save_seconds, n_eval_episodes=args.eval_episodes,
-                    progress_bar=not args.no_progress, verbose=args.verbose)
+                    progress_bar=not args.no_progress, verbose=args.verbose, noise=args.noise)
     except TrainingInterrupted as exc:
         print(f"swimenv train: {exc}", file=sys.stderr)
         return 128 + exc.signum

@@ -44,12 +44,13 @@ __all__ = [
     "load_hyperparams",
     "parse_dict_string",
     "parse_schedule",
+    "zoo_action_noise",
 ]
 
 # Keys consumed by the training script rather than passed to the algorithm (as in rl-zoo).
 _ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "normalize_kwargs", "env_kwargs", "env_wrapper",
              "vec_env_wrapper", "callback", "frame_stack", "policy_kwargs", "eval_freq", "n_eval_episodes",
-             "save_freq")
+             "save_freq", "noise_type", "noise_std", "noise_seq_len")
 
 
 def default_config_path(algo: str = "ppo") -> Path:
@@ -196,6 +197,9 @@ class Hyperparams:
         (below VecNormalize), rl-zoo's ``vec_env_wrapper``.
     :param policy_kwargs: symbolic policy kwargs (see :meth:`resolved_policy_kwargs`).
     :param algo_kwargs: everything else, passed to the algorithm (``gamma``, ``n_steps`` ...).
+    :param noise_type, noise_std: rl-zoo's action-noise keys (``normal`` | ``ornstein-uhlenbeck``
+        and its sd, see :func:`zoo_action_noise`); ``noise_std`` is also the sd of TD3's pink noise.
+    :param noise_seq_len: length of a coloured-noise sequence in control steps (None: the episode's).
     """
 
     key: str
@@ -211,6 +215,9 @@ class Hyperparams:
     eval_freq: int = 20_000
     n_eval_episodes: int = 4
     save_freq: int = 50_000
+    noise_type: str | None = None
+    noise_std: float | None = None
+    noise_seq_len: int | None = None
 
     def resolved_policy_kwargs(self) -> dict:
         """policy_kwargs with ``nn.ReLU``-style names replaced by torch classes."""
@@ -233,8 +240,13 @@ class Hyperparams:
                 top[k] = parse_dict_string(top[k])
         if "vec_env_wrapper" in top:
             top["vec_env_wrapper"] = _parse_wrappers(top["vec_env_wrapper"])
-        for k in ("n_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "save_freq"):
-            if k in top:
+        if top.get("noise_std") is not None:
+            try:
+                top["noise_std"] = float(top["noise_std"])
+            except (TypeError, ValueError):
+                raise ValueError(f"hyperparameter noise_std must be a number, got {top['noise_std']!r}") from None
+        for k in ("n_timesteps", "n_envs", "eval_freq", "n_eval_episodes", "save_freq", "noise_seq_len"):
+            if k in top and not (k == "noise_seq_len" and top[k] is None):
                 v = top[k]
                 if isinstance(v, str):
                     try:
@@ -260,6 +272,7 @@ class Hyperparams:
             "vec_env_wrapper": [list(w) for w in self.vec_env_wrapper], "policy_kwargs": self.policy_kwargs,
             "algo_kwargs": self.algo_kwargs, "eval_freq": self.eval_freq, "n_eval_episodes": self.n_eval_episodes,
             "save_freq": self.save_freq,
+            **{k: getattr(self, k) for k in ("noise_type", "noise_std", "noise_seq_len") if getattr(self, k) is not None},
         })
 
 
@@ -309,7 +322,10 @@ def entry_to_hyperparams(key: str, entry: dict) -> Hyperparams:
         eval_freq=int(float(e.pop("eval_freq", 20_000))),
         n_eval_episodes=int(e.pop("n_eval_episodes", 4)),
         save_freq=int(float(e.pop("save_freq", 50_000))),
-        algo_kwargs=e,
+        noise_type=None if e.get("noise_type") is None else str(e.pop("noise_type")).strip(),
+        noise_std=None if e.get("noise_std") is None else float(e.pop("noise_std")),
+        noise_seq_len=None if e.get("noise_seq_len") is None else int(float(e.pop("noise_seq_len"))),
+        algo_kwargs={k: v for k, v in e.items() if k not in ("noise_type", "noise_std", "noise_seq_len")},
     )
 
 
@@ -340,3 +356,27 @@ def load_hyperparams(env_id: str, mode: str | None = None, path: str | os.PathLi
             return entry_to_hyperparams(key, data[key])
     known = ", ".join(k for k in data if not str(k).startswith("_"))
     raise ValueError(f"{path}: no entry {' or '.join(repr(k) for k in keys)} (known: {known})")
+
+
+def zoo_action_noise(noise_type: str, noise_std: float | None, n_actions: int):
+    """rl-zoo's ``noise_type`` / ``noise_std`` keys -> an SB3 action noise, as rl-zoo's ExpManager builds it:
+    ``normal`` -> ``NormalActionNoise(0, noise_std)``, ``ornstein-uhlenbeck`` ->
+    ``OrnsteinUhlenbeckActionNoise(0, noise_std)``, per action dimension.
+
+    :param noise_type: the YAML's ``noise_type``.
+    :param noise_std: the YAML's ``noise_std`` (> 0).
+    :param n_actions: action dimension.
+    :raises ValueError: an unknown type or a missing / non-positive sd.
+    """
+    import numpy as np
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    if noise_std is None or not float(noise_std) > 0:
+        raise ValueError(f"noise_type {noise_type!r} needs noise_std > 0, got {noise_std!r}")
+    mean, sigma = np.zeros(n_actions), float(noise_std) * np.ones(n_actions)
+    kind = str(noise_type).strip()
+    if "normal" in kind:  # rl-zoo matches by substring too
+        return NormalActionNoise(mean=mean, sigma=sigma)
+    if "ornstein-uhlenbeck" in kind:
+        return OrnsteinUhlenbeckActionNoise(mean=mean, sigma=sigma)
+    raise ValueError(f"unknown noise_type {noise_type!r} (rl-zoo's: normal, ornstein-uhlenbeck)")

@@ -32,6 +32,25 @@ finished without training).
 torch runs with one thread (``torch.set_num_threads(1)``); set ``OPENBLAS_NUM_THREADS=1`` before
 numpy is imported (the ``swimenv train`` command does).
 
+Algorithms (``algo``): ``ppo``, and the off-policy ``sac``, ``td3`` (SB3), ``tqc``, ``crossq``
+(sb3-contrib), with ``baselines/<algo>.yml``. Exploration (``noise``, :mod:`swimenv.rl.noise`):
+``white`` (the algorithm's own), ``pink`` (SAC / TQC / CrossQ / TD3) or ``gsde`` (PPO / SAC / TQC);
+an unsupported pair is refused before anything is written, and a resume with another noise is refused.
+
+Off-policy checkpoints also hold the replay buffer, ``checkpoints/step_<N>.replay_buffer.pkl``
+(SB3's ``save_replay_buffer``, written through a temporary file, fsync and os.replace, before the
+record; the record gives its name and size, and a checkpoint whose buffer is missing or of
+another size is not complete). A resume loads it (``load_replay_buffer``), so a killed off-policy
+run continues with the transitions it had collected, its optimisers, entropy coefficient and
+target networks (all in the model archive). Restored exactly: the networks, optimiser states,
+``num_timesteps``, the buffer and its position, the normalization statistics. Not restored
+exactly: the state of the exploration noise (pink sequences, TD3's action noise, gSDE's matrix:
+drawn afresh from generators seeded by (seed, steps)), the RNG states of torch / numpy, and the
+envs (a resumed run starts new episodes; SB3 marks the buffer's last transition as an episode end),
+so a resumed off-policy run is statistically, not bitwise, the same as an uninterrupted one. The
+checkpoint callback fires at each rollout start, which for an off-policy algorithm is every
+``train_freq`` vector steps; it saves only when ``save_freq`` steps or ``save_seconds`` have passed.
+
 Loading a checkpoint or model unpickles it: resume and evaluate only runs you trust.
 """
 
@@ -54,9 +73,11 @@ import numpy as np
 
 from swimenv.rl.config import Hyperparams, load_hyperparams
 from swimenv.rl.evaluate import TRANSIENT_SECONDS, episode_metrics, gait_phasors, summarize
+from swimenv.rl.noise import apply_policy_noise, check_noise, episode_steps, init_actor, noise_algo_kwargs
 from swimenv.rl.records import (
     ALGOS,
     EVAL_CSV_FIELDS,
+    OFF_POLICY_ALGOS,
     KEEP_CHECKPOINTS,
     MODES,
     RecordError,
@@ -95,6 +116,10 @@ __all__ = [
 
 SAVE_SECONDS = 300.0  # default wall-time checkpoint interval (s)
 _ = (EVAL_CSV_FIELDS, KEEP_CHECKPOINTS, mode_env_kwargs)  # re-exported for callers of this module
+
+
+class _BufferMissing(Exception):
+    """An off-policy checkpoint without its complete replay buffer (falls back to the older one)."""
 
 
 class RunExistsError(ValueError):
@@ -185,6 +210,7 @@ def _callbacks():
             n = int(self.num_timesteps)
             mp = self.dir / f"step_{n:010d}.zip"
             vn = self.model.get_vec_normalize_env()
+            buf = _save_replay_buffer(self.model, self.dir / f"step_{n:010d}.replay_buffer.pkl")
             save_pair(self.model, vn, mp)
             rs = self.run_state
             mon = rs.get("monitor")
@@ -198,12 +224,13 @@ def _callbacks():
                    "best_mean_reward": rs.get("best_mean_reward"), "best_timesteps": rs.get("best_timesteps"),
                    "next_eval": rs.get("next_eval"), "evaluations": rs.get("evaluations", 0),
                    "wall_seconds": rs["wall_before"] + (time.perf_counter() - rs["t0"]),
-                   "monitor": mark, "saved_at": time.strftime("%Y-%m-%dT%H:%M:%S")}
+                   "monitor": mark, "saved_at": time.strftime("%Y-%m-%dT%H:%M:%S"), **buf}
             write_json_atomic(checkpoint_record_path(self.dir, n), rec)  # marks the checkpoint complete
             write_json_atomic(self.dir / "latest.json", rec)
             self._last_steps = n
             self._last_time = time.perf_counter()
             oldest = prune_checkpoints(self.dir, self.keep)
+            _prune_replay_buffers(self.dir, oldest)
             _prune_best(self.out / "best", oldest)
 
     class SaveBestCallback(BaseCallback):
@@ -297,6 +324,50 @@ def _callbacks():
             return cont
 
     return RolloutCheckpointCallback, SaveBestCallback, PhysicsEvalCallback
+
+
+# ---------------------------------------------------------------------------- replay buffers
+_BUFFER_SUFFIX = ".replay_buffer.pkl"
+
+
+def _save_replay_buffer(model, path: Path) -> dict:
+    """An off-policy model's replay buffer beside its checkpoint, atomically; the record's fields."""
+    if getattr(model, "replay_buffer", None) is None:
+        return {}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as fh:
+        model.save_replay_buffer(fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    return {"replay_buffer": path.name, "replay_buffer_bytes": int(path.stat().st_size),
+            "replay_buffer_size": int(model.replay_buffer.size())}
+
+
+def check_replay_buffer(rec: dict, ck_dir: Path) -> str | None:
+    """None if the checkpoint's replay buffer is complete (present, of the recorded size), else why not."""
+    name = rec.get("replay_buffer")
+    if not name:
+        return f"{rec['model']}: no replay buffer recorded beside it (an off-policy checkpoint needs one)"
+    path = Path(ck_dir) / Path(name).name
+    if not path.is_file():
+        return f"{path}: missing"
+    if rec.get("replay_buffer_bytes") is not None and path.stat().st_size != int(rec["replay_buffer_bytes"]):
+        return f"{path}: {path.stat().st_size} bytes, the record says {rec['replay_buffer_bytes']} (incomplete)"
+    return None
+
+
+def _prune_replay_buffers(ck_dir: Path, oldest_kept: int | None) -> None:
+    if oldest_kept is None:
+        return
+    for f in Path(ck_dir).glob(f"step_*{_BUFFER_SUFFIX}"):
+        try:
+            n = int(f.name[len("step_"):len("step_") + 10])
+        except ValueError:
+            continue
+        if n < oldest_kept:
+            f.unlink(missing_ok=True)
 
 
 def _best_files(best_dir: Path) -> list[tuple[int, Path]]:
@@ -438,7 +509,8 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
           eval_freq: int | None = None, save_freq: int | None = None, save_seconds: float = SAVE_SECONDS,
           n_eval_episodes: int | None = None, transient: float | None = None, progress_bar: bool = False,
           verbose: int = 0, device: str = "cpu", log: Callable[[str], None] | None = None,
-          progress: Callable[[int, int], None] | None = None, progress_seconds: float = 2.0) -> TrainResult:
+          progress: Callable[[int, int], None] | None = None, progress_seconds: float = 2.0,
+          noise: str = "white") -> TrainResult:
     """Train (or resume) one agent; see the module docstring for the outputs.
 
     :param env_id: Gymnasium id (``swimenv/Jellyfish-v0`` ...).
@@ -453,6 +525,8 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     :param log: where the one-line notes go (resume source, fallbacks); default stderr.
     :param progress: called as ``progress(num_timesteps, n_timesteps)`` at most every
         ``progress_seconds`` of wall time while learning (progress lines of a caller).
+    :param noise: exploration, ``white`` | ``pink`` | ``gsde`` (:mod:`swimenv.rl.noise`; the pair with
+        ``algo`` must be supported).
     :raises RunExistsError: OUT holds a run and ``resume`` is False.
     :raises RecordError: a record in OUT cannot be read (the message names it and the fix).
     :raises TrainingInterrupted: SIGTERM / SIGINT: checkpointed at the end of the rollout, stopped.
@@ -467,8 +541,9 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
 
     out = Path(out)
     # ---- 1. every argument, before anything is written
-    if algo not in ("ppo",):
-        raise ValueError(f"--algo must be ppo, got {algo!r}")
+    if algo not in ALGOS:
+        raise ValueError(f"--algo must be one of {', '.join(ALGOS.names())}, got {algo!r}")
+    check_noise(algo, noise)
     if mode not in MODES:
         raise ValueError(f"--mode must be one of {', '.join(MODES)}, got {mode!r}")
     hp = resolve_hyperparams(env_id, mode, algo=algo, config=config, timesteps=timesteps, n_envs=n_envs,
@@ -499,7 +574,10 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     policy_kwargs = hp.resolved_policy_kwargs() or None
     gamma = float(algo_kwargs.get("gamma", 0.99))
 
-    run_info = {"env_id": env_id, "algo": algo, "mode": mode, "seed": int(seed), "env_kwargs": env_kwargs,
+    if noise == "gsde" and "sde_sample_freq" not in algo_kwargs:
+        log(f"--noise gsde: no sde_sample_freq in the entry {hp.key!r}: SB3's default -1 (resampled once per rollout)")
+    run_info = {"env_id": env_id, "algo": algo, "noise": noise, "mode": mode, "seed": int(seed),
+                "env_kwargs": env_kwargs,
                 "hyperparams": hp.to_json(), "eval_freq": eval_freq, "save_freq": save_freq,
                 "save_seconds": save_seconds, "n_eval_episodes": n_eval, "transient": transient}
     if env_id.startswith("swimenv/"):
@@ -520,6 +598,9 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
             if old.get(k) != run_info[k]:
                 raise ValueError(f"--resume: {out} was trained with {k}={old.get(k)!r}, not {run_info[k]!r} "
                                  "(resume with the same arguments, or choose another --out)")
+        if old.get("noise", "white") != noise:  # runs from before --noise explored with white noise
+            raise ValueError(f"--resume: {out} was trained with noise={old.get('noise', 'white')!r}, not {noise!r} "
+                             "(resume with the same arguments, or choose another --out)")
         if _jsonable(old.get("env_kwargs")) != _jsonable(env_kwargs):
             raise ValueError(f"--resume: {out} was trained with env kwargs {old.get('env_kwargs')}, not {env_kwargs}")
     elif resume and cands:
@@ -540,6 +621,11 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     venv = wrap_mode(venv, mode, hp.vec_env_wrapper)
     mon = VecMonitor(venv)  # its file is opened once everything has checked out
     eval_venv = VecMonitor(wrap_mode(make_venv(env_id, n_eval, seed + 10_000, env_kwargs), mode, hp.vec_env_wrapper))
+    seq_len = hp.noise_seq_len or episode_steps(venv, _core_of_venv(venv)) or 1000
+    n_actions = int(np.prod(venv.action_space.shape))
+    noise_kw = dict(hp=hp, n_actions=n_actions, n_envs=hp.n_envs, seq_len=seq_len, seed=int(seed))
+    algo_kwargs.update(noise_algo_kwargs(algo, noise, **noise_kw))
+    off_policy = algo in OFF_POLICY_ALGOS
     ck = None
     model = None
     if resume and cands:
@@ -552,10 +638,23 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
                     if need_stats:
                         v = VecNormalize.load(rec["vecnormalize"], mon)
                         v.training = True
+                    if off_policy:
+                        why = check_replay_buffer(rec, out / "checkpoints")
+                        if why is not None:
+                            raise _BufferMissing(why)
                     model = Algo.load(rec["model"], env=v, device=device, tensorboard_log=str(out / "tb"),
                                       verbose=verbose)
+                    if off_policy:
+                        model.load_replay_buffer(str(out / "checkpoints" / Path(rec["replay_buffer"]).name))
+                        if "action_noise" in algo_kwargs:  # fresh noise state (not restored, see the docstring)
+                            model.action_noise = noise_algo_kwargs(algo, noise, **noise_kw,
+                                                                   num_timesteps=int(rec["num_timesteps"]))["action_noise"]
+                    apply_policy_noise(model, algo, noise, n_envs=hp.n_envs, seq_len=seq_len, seed=int(seed),
+                                       num_timesteps=int(rec["num_timesteps"]))
                     ck = rec
                     break
+                except _BufferMissing as exc:
+                    why = str(exc)
                 except Exception as exc:  # noqa: BLE001 - a damaged archive fails in many ways
                     why = f"{rec['model']}: cannot be loaded ({type(exc).__name__}: {str(exc).splitlines()[0][:120] if str(exc) else ''})"
             nxt = cands[i + 1] if i + 1 < len(cands) else None
@@ -576,6 +675,9 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
         except (TypeError, ValueError, AssertionError) as exc:
             msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise ValueError(f"bad hyperparameters for {Algo.__name__}: {msg[:300]}") from None
+        if off_policy:  # near-zero initial mean action, small sd (swimenv.rl.noise.init_actor)
+            init_actor(model, (policy_kwargs or {}).get("log_std_init"))
+        apply_policy_noise(model, algo, noise, n_envs=hp.n_envs, seq_len=seq_len, seed=int(seed))
     venv = model.get_env()
     if hp.normalize:
         norm_kw = {k: v for k, v in hp.normalize_kwargs.items() if k not in ("norm_reward", "training")}
