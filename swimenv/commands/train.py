@@ -62,6 +62,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1)")
+    p.add_argument("--init-from-demos", default=None, metavar="DIR",
+                   help="clone the expert's demonstrations (the Minari datasets folder of swimenv demos --out) into "
+                        "the fresh torque-mode PPO policy before learning (normalisation, actor, critic, log_std; "
+                        "DAgger rounds with the expert); not redone on --resume")
+    p.add_argument("--demos-dataset", default=None, metavar="ID",
+                   help="the dataset id in --init-from-demos, if the folder holds several")
+    p.add_argument("--bc", action="append", metavar="KEY=VALUE",
+                   help="behaviour-cloning setting (repeatable), e.g. --bc dagger_iterations=4 (swimenv.rl.bc.clone_into)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
@@ -77,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
                     config=args.config, env_overrides=parse_kv(args.env_kwarg),
                     hyper_overrides=parse_kv(args.hyper), eval_freq=args.eval_freq, save_freq=args.save_freq,
                     save_seconds=args.save_seconds, n_eval_episodes=args.eval_episodes,
-                    progress_bar=not args.no_progress, verbose=args.verbose, noise=args.noise)
+                    progress_bar=not args.no_progress, verbose=args.verbose, noise=args.noise,
+                    init_from_demos=args.init_from_demos, demos_dataset=args.demos_dataset, bc_kwargs=parse_kv(args.bc))
     except TrainingInterrupted as exc:
         print(f"swimenv train: {exc}", file=sys.stderr)
         return 128 + exc.signum

@@ -510,7 +510,8 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
           n_eval_episodes: int | None = None, transient: float | None = None, progress_bar: bool = False,
           verbose: int = 0, device: str = "cpu", log: Callable[[str], None] | None = None,
           progress: Callable[[int, int], None] | None = None, progress_seconds: float = 2.0,
-          noise: str = "white") -> TrainResult:
+          noise: str = "white", init_from_demos: str | os.PathLike | None = None,
+          demos_dataset: str | None = None, bc_kwargs: dict | None = None) -> TrainResult:
     """Train (or resume) one agent; see the module docstring for the outputs.
 
     :param env_id: Gymnasium id (``swimenv/Jellyfish-v0`` ...).
@@ -527,6 +528,13 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
         ``progress_seconds`` of wall time while learning (progress lines of a caller).
     :param noise: exploration, ``white`` | ``pink`` | ``gsde`` (:mod:`swimenv.rl.noise`; the pair with
         ``algo`` must be supported).
+    :param init_from_demos: a Minari datasets folder (``swimenv demos --out``): clone the expert into the
+        freshly built torque-mode PPO policy before learning (:func:`swimenv.rl.bc.init_from_demos`: the
+        VecNormalize statistics, the actor, the critic, log_std); not on a resume from a checkpoint,
+        which holds the cloned-then-tuned policy. Recorded in run.json (``init_from_demos``, ``bc``);
+        the cloned policy is saved as ``bc.zip`` in OUT.
+    :param demos_dataset: the dataset id, if the folder holds several.
+    :param bc_kwargs: behaviour-cloning settings (:func:`swimenv.rl.bc.clone_into`, over ``BC_DEFAULTS``).
     :raises RunExistsError: OUT holds a run and ``resume`` is False.
     :raises RecordError: a record in OUT cannot be read (the message names it and the fix).
     :raises TrainingInterrupted: SIGTERM / SIGINT: checkpointed at the end of the rollout, stopped.
@@ -544,6 +552,17 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     if algo not in ALGOS:
         raise ValueError(f"--algo must be one of {', '.join(ALGOS.names())}, got {algo!r}")
     check_noise(algo, noise)
+    if init_from_demos is not None and (algo != "ppo" or mode != "torque"):
+        raise ValueError(f"--init-from-demos clones the expert into a torque-mode PPO policy (--algo ppo --mode torque), "
+                         f"got --algo {algo} --mode {mode}")
+    if init_from_demos is not None and noise != "white":
+        raise ValueError(f"--init-from-demos sets the Gaussian policy's log_std: --noise white, got {noise}")
+    if init_from_demos is not None:
+        from swimenv.rl.bc import find_dataset
+
+        find_dataset(init_from_demos, demos_dataset)  # the folder and the dataset exist (checked again on loading)
+    elif demos_dataset is not None or bc_kwargs:
+        raise ValueError("--demos-dataset and --bc apply with --init-from-demos only")
     if mode not in MODES:
         raise ValueError(f"--mode must be one of {', '.join(MODES)}, got {mode!r}")
     hp = resolve_hyperparams(env_id, mode, algo=algo, config=config, timesteps=timesteps, n_envs=n_envs,
@@ -678,6 +697,8 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
         if off_policy:  # near-zero initial mean action, small sd (swimenv.rl.noise.init_actor)
             init_actor(model, (policy_kwargs or {}).get("log_std_init"))
         apply_policy_noise(model, algo, noise, n_envs=hp.n_envs, seq_len=seq_len, seed=int(seed))
+    cloned = _bootstrap_from_demos(model, ck is None, old, run_info, init_from_demos, demos_dataset, bc_kwargs,
+                                   env_id, int(seed))
     venv = model.get_env()
     if hp.normalize:
         norm_kw = {k: v for k, v in hp.normalize_kwargs.items() if k not in ("norm_reward", "training")}
@@ -699,6 +720,8 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
             run_info["rk4_step_changes"] = old["rk4_step_changes"]
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(run_path, run_info)
+    if cloned:  # the cloned policy before fine-tuning (swimenv evaluate --policy OUT/bc.zip)
+        save_pair(model, model.get_vec_normalize_env(), out / "bc.zip")
     mon_dir = out / "monitor"
     wall_before, best, best_at = 0.0, -math.inf, None
     if ck is not None:
@@ -779,6 +802,25 @@ def train(env_id: str, *, mode: str = "torque", algo: str = "ppo", cost: str | N
     venv.close()
     eval_venv.close()
     return res
+
+
+def _bootstrap_from_demos(model, fresh: bool, old: dict | None, run_info: dict, demos, dataset_id: str | None,
+                          bc_kwargs: dict | None, env_id: str, seed: int) -> bool:
+    """Behaviour cloning of a fresh model (True if it ran); on a resume from a checkpoint, the earlier record."""
+    if old is not None and bool(old.get("init_from_demos")) != (demos is not None):
+        raise ValueError(f"--resume: the run was {'' if old.get('init_from_demos') else 'not '}initialised from "
+                         "demonstrations; resume with the same --init-from-demos")
+    if demos is None:
+        return False
+    if not fresh and old is not None:
+        run_info["init_from_demos"], run_info["bc"] = old["init_from_demos"], old.get("bc")
+        return False
+    from swimenv.rl.bc import init_from_demos
+
+    res = init_from_demos(model, demos, env_id, dataset_id=dataset_id, seed=seed, **(bc_kwargs or {}))
+    run_info["init_from_demos"] = os.path.relpath(demos)
+    run_info["bc"] = {**asdict(res), "settings": dict(bc_kwargs or {})}
+    return True
 
 
 def _progress_callback(fn: Callable[[int, int], None], total: int, every: float):
