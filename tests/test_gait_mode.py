@@ -147,3 +147,26 @@ def test_ramp_helper_derivatives_match_finite_differences():
     np.testing.assert_allclose(df, (fp - fm) / (2 * h), rtol=0, atol=1e-5)
     np.testing.assert_allclose(ddf, (fp - 2 * f + fm) / h**2, rtol=0, atol=2e-2)
     np.testing.assert_array_equal(f[2], g(t)[0][2])  # no ramp
+
+
+def test_gait_center_paper_puts_the_paper_gait_at_the_zero_action():
+    """``gait_center="paper"``: a = 0 commands the paper's optimum (its joint phasors at omega*), the
+    map stays affine (gait_action inverts gait_of), the nonlinear optimum under the rules stays
+    inside the action space, and a bad centre is refused naming the parameter."""
+    from swimenv.expert import optimal_gait_of
+
+    env = gym.make("swimenv/Jellyfish-v0", action_mode="gait", dynamics="nonlinear", gait_center="paper")
+    core = env.unwrapped.core
+    g = core.model.gait
+    ph0, w0 = core.gait_of(np.zeros((1, core.l)))
+    np.testing.assert_allclose(ph0[0, 0], np.asarray(g.theta_phasor) @ core.inner.B_a, atol=1e-15)
+    assert w0[0] == pytest.approx(g.omega, rel=1e-15)
+    opt = optimal_gait_of(core.inner)
+    a = gait_action(opt.joint_phasors, opt.omega, amplitude=core.amplitude, omega_ref=core.omega_ref,
+                    omega_range=core.omega_range, center=core.center)
+    assert np.abs(a).max() < 1.0
+    ph, w = core.gait_of(a[None])
+    np.testing.assert_allclose(ph[0], opt.joint_phasors, atol=1e-12)
+    assert w[0] == pytest.approx(opt.omega, rel=1e-12)
+    with pytest.raises(ValueError, match="gait_center"):
+        gym.make("swimenv/Jellyfish-v0", action_mode="gait", gait_center="optimum")

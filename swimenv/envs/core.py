@@ -140,6 +140,7 @@ class SwimmerConfig:
     gait_harmonics: int = 1
     gait_amplitude: float | None = None
     gait_omega_range: float = 4.0
+    gait_center: str = "zero"
     backend: str | None = None
 
     def __post_init__(self) -> None:
@@ -274,6 +275,9 @@ class SwimmerConfig:
         if isinstance(fr, (bool, str)) or np.ndim(fr) != 0 or not (math.isfinite(float(fr)) and 1 < float(fr) <= 100):
             raise ValueError(f"gait_omega_range must be a factor in (1, 100], got {fr!r}")
         s("gait_omega_range", float(fr))
+        if self.gait_center not in ("zero", "paper"):
+            raise ValueError(f"gait_center must be 'zero' (a = 0 is no stroke) or 'paper' (a = 0 is the paper's "
+                             f"optimal gait), got {self.gait_center!r}")
 
         # the simulation backend (issue 9): the compiled control step whenever numba imports
         if self.backend is None:

@@ -2,9 +2,13 @@
 
 An action a in [-1, 1]^(2 K l + 1) sets the next period's K-harmonic joint phasors and frequency:
 
-    phi_hat_k,j = A * (a[k, j] + i a[K + k, j])     (k = 1..K, j = 1..l; (K, l) row-major; A = gait_amplitude,
+    phi_hat_k,j = c_k,j + A * (a[k, j] + i a[K + k, j])   (k = 1..K, j = 1..l; (K, l) row-major; A = gait_amplitude,
                                                    by default the joint limit 0.9 pi: no admissible gait is cut off)
     omega       = omega* * gait_omega_range ** a[-1]                 (omega* the paper's optimum's)
+
+with the centre c = 0 (``gait_center="zero"``: a = 0 is no stroke) or the paper's optimal gait's
+joint phasors in its first harmonic (``gait_center="paper"``: a = 0 is the paper's gait at its
+frequency, an initial policy of the bilinear model's optimum, not of the env's dynamics'),
 
 and the next ``T = 2 pi / omega`` seconds (rounded to whole control periods of 1 ms) follow
 
@@ -55,19 +59,30 @@ def make_core(cfg: SwimmerConfig, num_envs: int):
 
 
 def gait_from_action(action: np.ndarray, K: int, n_joints: int, amplitude: float, omega_ref: float,
-                     omega_range: float) -> tuple[np.ndarray, np.ndarray]:
-    """(phi_hat (N, K, l) complex, omega (N,)) of actions (N, 2 K l + 1) in [-1, 1] (module docstring)."""
+                     omega_range: float, center=None) -> tuple[np.ndarray, np.ndarray]:
+    """(phi_hat (N, K, l) complex, omega (N,)) of actions (N, 2 K l + 1) in [-1, 1] (module docstring);
+    ``center`` (K, l) complex: the phasors of a = 0 (None: zero)."""
     a = np.asarray(action, dtype=float)
     kl = K * n_joints
     re = a[:, :kl].reshape(-1, K, n_joints)
     im = a[:, kl:2 * kl].reshape(-1, K, n_joints)
-    return amplitude * (re + 1j * im), omega_ref * omega_range ** a[:, -1]
+    ph = amplitude * (re + 1j * im)
+    if center is not None:
+        ph = ph + np.asarray(center, dtype=complex)[None]
+    return ph, omega_ref * omega_range ** a[:, -1]
 
 
-def gait_action(phi_hat, omega: float, *, amplitude: float, omega_ref: float, omega_range: float) -> np.ndarray:
-    """The action (2 K l + 1,) that commands joint phasors ``phi_hat`` ((K, l) or (l,)) at ``omega``;
-    raises ``ValueError`` when the gait lies outside the action space."""
+def gait_action(phi_hat, omega: float, *, amplitude: float, omega_ref: float, omega_range: float,
+                center=None) -> np.ndarray:
+    """The action (2 K l + 1,) that commands joint phasors ``phi_hat`` ((K, l) or (l,)) at ``omega``
+    (relative to ``center``, the phasors of a = 0, if given); raises ``ValueError`` when the gait lies
+    outside the action space."""
     ph = np.atleast_2d(np.asarray(phi_hat, dtype=complex))
+    if center is not None:
+        c = np.zeros_like(ph)
+        cc = np.atleast_2d(np.asarray(center, dtype=complex))
+        c[: cc.shape[0]] = cc[: ph.shape[0]]
+        ph = ph - c
     a = np.concatenate([ph.real.ravel(), ph.imag.ravel()]) / amplitude
     w = math.log(omega / omega_ref) / math.log(omega_range)
     out = np.append(a, w)
@@ -99,6 +114,14 @@ class GaitModeCore:
         self.amplitude = float(cfg.gait_amplitude)
         self.omega_range = float(cfg.gait_omega_range)
         self.omega_ref = float(inner.model.gait_omega)
+        # the phasors of a = 0: none, or the paper's optimum's (first harmonic; its theta phasor on the joints)
+        self.center = np.zeros((self.K, inner.l), dtype=complex)
+        if cfg.gait_center == "paper":
+            g = inner.model.gait
+            if g is None:
+                raise ValueError("gait_center='paper' needs the paper's gait solution (this env was built "
+                                 "with explicit c_ref / gait_omega / torque_limit)")
+            self.center[0] = np.asarray(g.theta_phasor) @ inner.B_a
         self.tracking = inner.model.bilinear if cfg.dynamics == "bilinear" else inner.model.chain
         n = inner.n
         self._rec = np.linalg.inv(np.vstack([inner.chain.B.T, np.full((1, n), 1.0 / n)]))
@@ -131,7 +154,7 @@ class GaitModeCore:
     def gait_of(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(phi_hat (N, K, l), omega (N,)) commanded by actions (N, 2 K l + 1)."""
         return gait_from_action(action, self.K, self.n_joints_actuated, self.amplitude, self.omega_ref,
-                                self.omega_range)
+                                self.omega_range, self.center)
 
     def _reference(self, phi_hat, omega, tau, ramp_T):
         """phi*, phi*_dot, phi*_ddot (N, l) at per-body phase times tau (N,)."""

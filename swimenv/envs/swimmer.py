@@ -262,6 +262,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `gait_harmonics`  | int           | `1`           | gait mode: harmonics K per decision, 1..8 |
     | `gait_amplitude`  | float         | `None`        | gait mode: bound A on each phasor component (rad), in (0, 2 pi]; None = `joint_limit` |
     | `gait_omega_range` | float        | `4`           | gait mode: frequency range factor F, omega in [omega*/F, F omega*], F in (1, 100] |
+    | `gait_center`     | str           | `"zero"`      | gait mode: what a = 0 commands: "zero" (no stroke) or "paper" (the paper's optimal gait: phasors relative to it) |
     | `c_ref`, `gait_omega` | float     | `None`        | override the solver's optimal mean cost / frequency (with `torque_limit`, the solver is not called) |
     | `backend`         | str           | `None`        | `"numba"`: the compiled control step (:mod:`swimenv.model.compiled`, default when numba imports); `"numpy"`: the reference code; they agree to ~1e-11 |
     | `render_mode`     | str           | `None`        | `"rgb_array"` (and `"human"` where a display exists) |
