@@ -58,10 +58,59 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 JELLY, LEECH = "swimenv/Jellyfish-v0", "swimenv/Leech-v0"
-AGENTS = ("torque", "servo", "residual")
+AGENTS = ("torque", "servo", "residual")  # the PPO agents of every stage (the stage-2 agent is one of them)
 # the reference rows of every cell: the paper's gait tracked, amplitude-matched, and the least-cost
 # periodic gait of the cell's dynamics under the env's rules (issue 10)
 EXPERTS = ("expert", "expert-matched", "expert-optimal")
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One kind of agent of the study: its run folder name, how it is trained, and where.
+
+    :param name: the run folder (``runs/<env>/<cost>/<dynamics>/<name>/seed<k>``).
+    :param label: the table's row name.
+    :param mode: the training mode (``swimenv train --mode``).
+    :param algo, noise: ``--algo`` / ``--noise``.
+    :param demos: bootstrapped from the expert-optimal's demonstrations (``--init-from-demos``).
+    :param kind: ``train`` (an RL training) or ``cmaes`` (a black-box gait search, no gradient).
+    :param budget: the Config field holding its budget (env steps; generations for ``cmaes``).
+    :param dynamics: the dynamics it is trained on.
+    """
+
+    name: str
+    label: str
+    mode: str
+    algo: str = "ppo"
+    noise: str = "white"
+    demos: bool = False
+    kind: str = "train"
+    budget: str = "timesteps"
+    dynamics: tuple[str, ...] = ("bilinear", "nonlinear")
+    env: tuple = ()
+    """extra env kwargs as (name, value) pairs"""
+
+
+SPECS = {s.name: s for s in (
+    AgentSpec("torque", "ppo-torque", "torque"),
+    AgentSpec("servo", "ppo-servo", "servo"),
+    AgentSpec("residual", "ppo-residual", "residual"),
+    # issue 12: the per-stroke gait interface (PPO, and CMA-ES on one constant gait action), an
+    # off-policy agent with pink noise on joint torques, PPO bootstrapped by behaviour cloning
+    AgentSpec("gait", "ppo-gait", "gait", budget="gait_timesteps"),
+    # its actions relative to the paper's gait (gait_center="paper"): the initial policy is the
+    # bilinear model's optimum, -70 mm/s on the nonlinear body, not that body's optimum
+    AgentSpec("gait-paper", "ppo-gait (from paper)", "gait", budget="gait_timesteps", dynamics=("nonlinear",),
+              env=(("gait_center", "paper"),)),
+    AgentSpec("gait-cmaes", "cmaes-gait", "gait", algo="cmaes", kind="cmaes", budget="cmaes_generations",
+              dynamics=("nonlinear",)),
+    AgentSpec("torque-sac-pink", "sac-pink-torque", "torque", algo="sac", noise="pink", budget="offpolicy_timesteps"),
+    AgentSpec("torque-bc", "bc+ppo-torque", "torque", demos=True, budget="bc_timesteps", dynamics=("nonlinear",)),
+)}
+NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "torque-sac-pink", "torque-bc")
+LABEL_TO_AGENT = {s.label: s.name for s in SPECS.values()}
+CMAES_EPISODE_SECONDS = 6.0  # the black-box search's episodes (experiments/gait_interface.py: why not 2 s)
+CMAES_POPSIZE = 24
 
 
 @dataclass
@@ -94,10 +143,23 @@ class Config:
     report_only: bool = False
     """only build the table and plots from finished cells"""
     config: str = ""
-    """hyperparameter YAML (default baselines/ppo.yml)"""
+    """hyperparameter YAML (default baselines/<algo>.yml)"""
+    agents: tuple[str, ...] = AGENTS + NEW_AGENTS
+    """agents of the Jellyfish / power cells (names of SPECS)"""
+    gait_timesteps: int = 100_000
+    """decisions (strokes) per training of the gait-interface PPO agent"""
+    cmaes_generations: int = 300
+    """generations of 24 episodes of 6 s per CMA-ES gait search"""
+    offpolicy_timesteps: int = 300_000
+    """env steps per training of the off-policy torque agent"""
+    bc_timesteps: int = 300_000
+    """env steps of PPO fine-tuning after behaviour cloning"""
+    demos_episodes: int = 32
+    """expert-optimal episodes recorded for behaviour cloning"""
 
     def finalize(self) -> Config:
         if self.quick:
+            self.agents = tuple(a for a in self.agents if a in AGENTS)  # the new agents' budgets do not fit 10 min
             self.seeds = (0,)
             self.timesteps = min(self.timesteps, 60_000)
             self.stage2_timesteps = min(self.stage2_timesteps or self.timesteps, 60_000)
@@ -119,7 +181,7 @@ def parse_args(argv=None) -> Config:
         if f.type in ("bool", bool):
             p.add_argument(name, action="store_true")
         elif "tuple" in str(f.type):
-            p.add_argument(name, type=int, nargs="+", default=list(f.default))
+            p.add_argument(name, type=int if "int" in str(f.type) else str, nargs="+", default=list(f.default))
         else:
             typ = int if f.type in ("int", int) else str
             p.add_argument(name, type=typ, default=f.default)
@@ -130,6 +192,9 @@ def parse_args(argv=None) -> Config:
         sys.exit(0)
     cfg = Config(**{f.name: (tuple(getattr(a, f.name)) if "tuple" in str(f.type) else getattr(a, f.name))
                     for f in fields(Config)})
+    bad = [x for x in cfg.agents if x not in SPECS]
+    if bad:
+        p.error(f"--agents: unknown {', '.join(bad)} (known: {', '.join(SPECS)})")
     return cfg.finalize()
 
 
@@ -139,19 +204,28 @@ class Cell:
     env_id: str
     cost: str
     dynamics: str
-    agent: str  # torque | servo | residual | expert | expert-matched | expert-optimal
+    agent: str  # a name of SPECS | expert | expert-matched | expert-optimal
 
     @property
     def group(self) -> tuple[str, str, str]:
         return (self.env_id, self.cost, self.dynamics)
 
+    @property
+    def spec(self) -> AgentSpec | None:
+        return SPECS.get(self.agent)
+
     def dir(self, runs: Path, seed: int | None = None) -> Path:
-        d = runs / self.env_id.split("/")[-1] / self.cost / self.dynamics / self.agent
+        env = self.env_id.split("/")[-1]
+        if self.spec is not None and self.spec.kind == "cmaes":  # shared with experiments/gait_interface.py
+            d = runs / "gait-cmaes" / env / self.cost / f"{self.dynamics}-{CMAES_EPISODE_SECONDS:g}s"
+        else:
+            d = runs / env / self.cost / self.dynamics / self.agent
         return d / f"seed{seed}" if seed is not None else d
 
 
-def stage1() -> list[Cell]:
-    return [Cell(JELLY, "power", dyn, a) for dyn in ("bilinear", "nonlinear") for a in AGENTS]
+def stage1(agents=AGENTS) -> list[Cell]:
+    return [Cell(JELLY, "power", dyn, a) for dyn in ("bilinear", "nonlinear") for a in agents
+            if dyn in SPECS[a].dynamics]
 
 
 def stage2(best: str) -> list[Cell]:
@@ -160,10 +234,40 @@ def stage2(best: str) -> list[Cell]:
 
 
 def budget(cfg: Config, cell: Cell) -> int:
-    """Env steps per training of ``cell``: ``timesteps`` for Jellyfish / power, else ``stage2_timesteps``."""
+    """The budget of ``cell``: its agent's Config field (``timesteps`` for the PPO agents) on
+    Jellyfish / power, else ``stage2_timesteps``; quick runs cap every budget."""
     if cell.env_id == JELLY and cell.cost == "power":
-        return cfg.timesteps
+        n = getattr(cfg, cell.spec.budget) if cell.spec is not None else cfg.timesteps
+        return min(n, cfg.timesteps) if cfg.quick and cell.spec.kind == "train" else n
     return cfg.stage2_timesteps or cfg.timesteps
+
+
+def demos_dir(cfg: Config, cell: Cell) -> Path:
+    """The Minari datasets folder of the expert demonstrations (one dataset id per cell)."""
+    return Path(cfg.runs) / "demos"
+
+
+def bc_env_kwargs(job: dict) -> dict:
+    """The env kwargs a behaviour-cloned agent records and trains with: a phase clock at the optimal
+    expert's gait frequency (its torque law depends on the stroke's phase; swimenv.rl.bc)."""
+    from swimenv.rl.bc import expert_clock
+
+    return {"phase_clock": expert_clock(job["env_id"], cost=job["cost"], dynamics=job["dynamics"])}
+
+
+def ensure_demos(job: dict) -> dict:
+    """The ``train`` kwargs of a behaviour-cloned agent: its demonstrations (recorded here, once,
+    when the folder lacks them: ``demos_episodes`` expert-optimal episodes) and their dataset id."""
+    from swimenv.rl.demos import default_dataset_id, record_demos
+
+    d = Path(job["demos"])
+    did = default_dataset_id(job["env_id"], job["cost"], job["dynamics"], "torque", "optimal")
+    if not (d / did).is_dir():
+        print(f"{_label(job)} recording {job['demos_episodes']} expert-optimal episodes into {_rel(d)}", flush=True)
+        record_demos(job["env_id"], job["demos_episodes"], d, gait="optimal", seed=0, dataset_id=did,
+                     env_kwargs={"cost": job["cost"], "dynamics": job["dynamics"], "action_mode": "torque",
+                                 **job["env_kwargs"]})
+    return {"init_from_demos": str(d), "demos_dataset": did}
 
 
 def expert_groups(cells: list[Cell]) -> list[tuple[str, str, str]]:
@@ -175,8 +279,12 @@ def expert_groups(cells: list[Cell]) -> list[tuple[str, str, str]]:
 
 
 def _trace_summary(tr: dict, dt: float, period: float, points: int = 400) -> dict:
-    """Period-averaged v_x(t) of one episode, downsampled (for the speed-trace plot)."""
+    """Period-averaged v_x(t) of one episode, downsampled (for the speed-trace plot); a gait-mode
+    trace is already one mean per stroke."""
     v = np.asarray(tr["v_x"], dtype=float)
+    if tr.get("steps") is not None:
+        t = np.cumsum(np.asarray(tr["steps"], dtype=float)) * dt
+        return {"t": t.tolist(), "vbar_x": v.tolist()}
     w = max(1, int(round(period / dt)))
     if len(v) >= w:
         c = np.cumsum(np.concatenate([[0.0], v]))
@@ -248,24 +356,43 @@ def run_job(job: dict) -> None:
     if kind == "evaluate":
         t0 = time.perf_counter()
         evaluate_to(d / "evaluation.json", str(d), None, {}, job["episodes"])
-        print(f"[{job['env_id']} {job['cost']} {job['dynamics']} {job['mode']} seed {job['seed']}] re-evaluated "
+        print(f"{_label(job)} re-evaluated "
               f"in {time.perf_counter() - t0:.0f} s", flush=True)
+        return
+    if kind == "cmaes":  # a black-box gait search (resumable through its es.pkl), then its evaluation
+        from swimenv.rl.blackbox import cmaes_gait_search
+
+        res = cmaes_gait_search(job["env_id"], env_kwargs=job["env_kwargs"], generations=job["timesteps"],
+                                popsize=job["popsize"], sigma0=0.2, seed=job["seed"], out=d,
+                                eval_episodes=job["eval_episodes_curve"],
+                                log=lambda m: print(f"{PROGRESS} {m.split()[1].split('/')[0]} {job['timesteps']}"
+                                                    if m.startswith("generation") else f"{_label(job)} {m}", flush=True))
+        print(f"{_label(job)} searched {res.generations} generations in {res.seconds / 60:.1f} min", flush=True)
+        evaluate_to(d / "evaluation.json", str(d), None, {}, job["episodes"])
         return
     from swimenv.rl.train import TrainingInterrupted, train
 
     def progress(steps: int, total: int) -> None:  # read by the scheduler's heartbeat
         print(f"{PROGRESS} {steps} {total}", flush=True)
 
+    extra = {}  # the new agents' options (only when set: the PPO agents' calls are as before)
+    if job.get("algo", "ppo") != "ppo":
+        extra["algo"] = job["algo"]
+    if job.get("noise", "white") != "white":
+        extra["noise"] = job["noise"]
+    if job.get("demos"):
+        job["env_kwargs"] = {**job.get("env_kwargs", {}), **bc_env_kwargs(job)}
+        extra.update(ensure_demos(job))
     try:
         res = train(job["env_id"], mode=job["mode"], cost=job["cost"], dynamics=job["dynamics"],
                     timesteps=job["timesteps"], seed=job["seed"], out=d, resume=True,
                     n_envs=job["n_envs"] or None, config=job["config"] or None, eval_freq=job["eval_freq"],
                     save_freq=job["save_freq"], n_eval_episodes=job["eval_episodes_curve"], progress_bar=False,
-                    progress=progress)
+                    progress=progress, env_overrides=job.get("env_kwargs") or None, **extra)
     except TrainingInterrupted as exc:  # Ctrl-C / SIGTERM: checkpointed at the end of the rollout
         print(f"{_label(job)} {exc}", flush=True)
         sys.exit(128 + exc.signum)
-    print(f"[{job['env_id']} {job['cost']} {job['dynamics']} {job['mode']} seed {job['seed']}] trained "
+    print(f"{_label(job)} trained "
           f"{res.num_timesteps} steps in {res.total_seconds / 60:.1f} min ({res.steps_per_second:.0f} steps/s "
           f"this session)", flush=True)
     evaluate_to(d / "evaluation.json", str(d), None, {}, job["episodes"])
@@ -289,7 +416,10 @@ def evaluation_current(path: Path) -> bool:
 
 def trained(cfg: Config, cell: Cell, seed: int) -> bool:
     res = _load(cell.dir(Path(cfg.runs), seed) / "result.json")
-    return res is not None and res["num_timesteps"] >= budget(cfg, cell)
+    if res is None:
+        return False
+    done = res.get("generations") if cell.spec is not None and cell.spec.kind == "cmaes" else res.get("num_timesteps")
+    return done is not None and done >= budget(cfg, cell)
 
 
 def cell_done(cfg: Config, cell: Cell, seed: int) -> bool:
@@ -316,10 +446,20 @@ def job_for(cfg: Config, cell: Cell, seed: int) -> dict | None:
 
 
 def train_job(cfg: Config, cell: Cell, seed: int) -> dict:
-    return {"kind": "train", "dir": str(cell.dir(Path(cfg.runs), seed)), "env_id": cell.env_id, "cost": cell.cost,
-            "dynamics": cell.dynamics, "mode": cell.agent, "seed": seed, "timesteps": budget(cfg, cell),
-            "n_envs": cfg.n_envs, "config": cfg.config, "eval_freq": cfg.eval_freq, "save_freq": cfg.save_freq,
-            "eval_episodes_curve": cfg.eval_episodes_curve, "episodes": cfg.eval_episodes}
+    spec = cell.spec
+    # a gait-interface step is a stroke (~0.2 s, 200 torque steps): its curve is sampled 10x as often
+    every = 10 if spec.mode == "gait" else 1
+    job = {"kind": spec.kind, "dir": str(cell.dir(Path(cfg.runs), seed)), "env_id": cell.env_id, "cost": cell.cost,
+           "dynamics": cell.dynamics, "mode": spec.mode, "agent": spec.name, "algo": spec.algo, "noise": spec.noise,
+           "seed": seed, "timesteps": budget(cfg, cell), "n_envs": cfg.n_envs if spec.algo == "ppo" else 0,
+           "config": cfg.config if spec.algo == "ppo" else "", "eval_freq": max(1, cfg.eval_freq // every),
+           "save_freq": max(1, cfg.save_freq // every), "eval_episodes_curve": cfg.eval_episodes_curve,
+           "episodes": cfg.eval_episodes, "demos": str(demos_dir(cfg, cell)) if spec.demos else "",
+           "demos_episodes": cfg.demos_episodes, "env_kwargs": dict(spec.env)}
+    if spec.kind == "cmaes":
+        job.update(env_kwargs={"cost": cell.cost, "dynamics": cell.dynamics, "episode_seconds": CMAES_EPISODE_SECONDS},
+                   popsize=CMAES_POPSIZE)
+    return job
 
 
 def expert_job(cfg: Config, group) -> dict:
@@ -335,7 +475,7 @@ HEARTBEAT_SECONDS = 8.0  # a status line at least this often while jobs run
 def _label(job: dict) -> str:
     parts = [job["env_id"].split("/")[-1], job["cost"], job["dynamics"]]
     if job["kind"] != "expert":
-        parts += [job["mode"], f"seed {job['seed']}"]
+        parts += [job.get("agent", job["mode"]), f"seed {job['seed']}"]
     return "[" + " ".join(parts) + "]"
 
 
@@ -389,7 +529,8 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
             if ev is None:
                 continue
             rows.append({"env": env_id, "cost": cost, "dynamics": dyn, "agent": p, "seeds": 0, "timesteps": 0,
-                         "train_minutes": 0.0, "steps_per_second": None, **_metrics(ev), **gait_shape(ev),
+                         "train_minutes": 0.0, "steps_per_second": None, "budget": "–",
+                         "at_target": float(_on_target(ev)), "reach_optimum": None, **_metrics(ev), **gait_shape(ev),
                          "cost_ratio": 1.0 if p == "expert" else _ratio(ev, experts["expert"], "mean_cost"),
                          "speed_ratio": 1.0 if p == "expert" else _ratio(ev, experts["expert"], "v_x"),
                          "cost_ratio_matched": _ratio(ev, experts["expert-matched"], "mean_cost"),
@@ -410,10 +551,23 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
                     results.append(res)
             if not evs:
                 continue
-            row = {"env": env_id, "cost": cost, "dynamics": dyn, "agent": f"ppo-{c.agent}", "seeds": len(evs),
-                   "timesteps": int(np.mean([r["num_timesteps"] for r in results])),
-                   "train_minutes": float(np.mean([r["total_seconds"] for r in results]) / 60),
-                   "steps_per_second": float(np.mean([r["num_timesteps"] / r["total_seconds"] for r in results]))}
+            spec = c.spec or AgentSpec(c.agent, f"ppo-{c.agent}", c.agent)
+            if spec.kind == "cmaes":
+                n = int(np.mean([r["evaluations"] for r in results]))
+                row = {"timesteps": n, "train_minutes": float(np.mean([r["seconds"] for r in results]) / 60),
+                       "steps_per_second": None,
+                       "budget": f"{int(np.mean([r['generations'] for r in results]))} gen, {n:,} episodes"}
+            else:
+                n = int(np.mean([r["num_timesteps"] for r in results]))
+                row = {"timesteps": n, "train_minutes": float(np.mean([r["total_seconds"] for r in results]) / 60),
+                       "steps_per_second": float(np.mean([r["num_timesteps"] / r["total_seconds"] for r in results])),
+                       "budget": f"{n:,} {'strokes' if spec.mode == 'gait' else 'steps'}"}
+            row = {"env": env_id, "cost": cost, "dynamics": dyn, "agent": spec.label, "seeds": len(evs), **row}
+            on = [_on_target(e) for e in evs]
+            row["at_target"] = float(np.mean(on))
+            opt = experts["expert-optimal"]
+            row["reach_optimum"] = (sum(bool(o) and (_ratio(e, opt, "mean_cost") or np.inf) <= REACH_COST
+                                        for o, e in zip(on, evs)) if opt else None)
             for k in ("mean_cost", "v_x", "abs_v_y", "heading_drift", "cost_of_transport", "success_rate",
                       "gait_frequency", "positive_power", "net_power", "diverged_rate", "self_contact_rate"):
                 row[k], row[f"{k}_sd"] = _ms([e.get(k) for e in evs])  # sd over seeds
@@ -435,6 +589,16 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
     return rows
 
 
+REACH_COST = 1.10  # issue 12's bar: within 10% of the expert-optimal's cost ...
+SPEED_TOLERANCE = 0.05  # ... at the target speed +-5%
+
+
+def _on_target(ev: dict) -> bool:
+    """Whether an evaluation's mean v_x is within 5% of the target speed."""
+    v, t = ev.get("v_x"), ev.get("target_speed")
+    return v is not None and t and abs(v / t - 1.0) <= SPEED_TOLERANCE
+
+
 def _metrics(ev: dict) -> dict:
     out = {}
     for k in ("mean_cost", "v_x", "abs_v_y", "heading_drift", "cost_of_transport", "success_rate",
@@ -449,7 +613,8 @@ def _ratio(ev, ref, key):
     return float(ev[key] / ref[key])
 
 
-CSV_COLS = ("env", "cost", "dynamics", "agent", "seeds", "timesteps", "train_minutes", "steps_per_second",
+CSV_COLS = ("env", "cost", "dynamics", "agent", "seeds", "timesteps", "budget", "train_minutes", "steps_per_second",
+            "at_target", "reach_optimum",
             "mean_cost", "mean_cost_sd", "v_x", "v_x_sd", "abs_v_y", "heading_drift", "cost_of_transport",
             "success_rate", "gait_frequency", "positive_power", "net_power", "diverged_rate", "self_contact_rate",
             "cost_ratio",
@@ -462,6 +627,18 @@ def _stale_mark(row: dict) -> str:
     """'†' when a policy was trained with another integrator step than it was evaluated with."""
     tr, ev = row.get("train_rk4_step"), row.get("eval_rk4_step")
     return "†" if tr is not None and ev is not None and np.isfinite(ev) and abs(tr - ev) > 1e-12 else ""
+
+
+def _target_text(row: dict) -> str:
+    """'yes' / 'NO' (an expert), or the seeds within 5% of the target speed ('2/3')."""
+    if not row["seeds"]:
+        return "yes" if row["at_target"] else "NO"
+    return f"{round(row['at_target'] * row['seeds'])}/{row['seeds']}"
+
+
+def _reach_text(row: dict) -> str:
+    """Seeds at the target speed within 10% of the expert-optimal's cost ('2/3'); '–' without one."""
+    return "–" if row.get("reach_optimum") is None else f"{row['reach_optimum']}/{row['seeds']}"
 
 
 def _fmt(v, spec=".3g"):
@@ -497,22 +674,24 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
              "the experts. `sim` = cosine similarity of the complex joint-angle profile to the expert's; "
              "`lag` = phase lag per joint (rad, a travelling wave has a steady lag); `sym` = mirror symmetry "
              "of the amplitude profile (1 = symmetric).", "",
-             "| env | cost | dynamics | agent | steps | min | mean cost | v_x (mm/s) | success | diverged | contact | CoT | "
-             "cost/expert | v/expert | cost/matched | v/matched | cost/optimal | v/optimal | ω (rad/s) | sim | lag | "
-             "sym | P+ (mW) |",
-             "|" + "---|" * 23]
+             "| env | cost | dynamics | agent | budget | min | mean cost | v_x (mm/s) | ±5% | success | diverged | contact | "
+             "CoT | cost/expert | v/expert | cost/matched | v/matched | cost/optimal | v/optimal | ≤1.1× opt | ω (rad/s) | "
+             "sim | lag | sym | P+ (mW) |",
+             "|" + "---|" * 25]
     for r in clean:
         u, s = unit.get(r["cost"], ("", 1.0))
         mc = f"{_fmt(r['mean_cost'] and r['mean_cost'] * s)} ± {_fmt(r['mean_cost_sd'] and r['mean_cost_sd'] * s, '.2g')} {u}"
         vx = f"{_fmt(r['v_x'] and 1e3 * r['v_x'], '.1f')} ± {_fmt(r['v_x_sd'] and 1e3 * r['v_x_sd'], '.1f')}"
         lines.append(
             f"| {r['env'].split('/')[-1]} | {r['cost']} | {r['dynamics']} | {r['agent']}{_stale_mark(r)} | "
-            f"{r['timesteps']:,} | "
-            f"{_fmt(r['train_minutes'], '.1f')} | {mc} | {vx} | {_fmt(r['success_rate'], '.2f')} | "
+            f"{r.get('budget') or '–'} | "
+            f"{_fmt(r['train_minutes'], '.1f')} | {mc} | {vx} | {_target_text(r)} | {_fmt(r['success_rate'], '.2f')} | "
             f"{_fmt(r['diverged_rate'], '.2f')} | {_fmt(r.get('self_contact_rate'), '.2f')} | "
             f"{_fmt(r['cost_of_transport'])} | {_fmt(r['cost_ratio'], '.2f')} | {_fmt(r['speed_ratio'], '.2f')} | "
             f"{_fmt(r['cost_ratio_matched'], '.2f')} | {_fmt(r['speed_ratio_matched'], '.2f')} | "
-            f"{_fmt(r.get('cost_ratio_optimal'), '.2f')} | {_fmt(r.get('speed_ratio_optimal'), '.2f')} | "
+            f"{_fmt(r.get('cost_ratio_optimal'), '.2f')}{'' if r['at_target'] >= 0.5 else '‡'} | "
+            f"{_fmt(r.get('speed_ratio_optimal'), '.2f')} | "
+            f"{_reach_text(r)} | "
             f"{_fmt(r['gait_frequency'], '.1f')} | {_fmt(r['profile_similarity'], '.2f')} | "
             f"{_fmt(r['phase_lag_per_joint'], '.2f')} | {_fmt(r['symmetry'], '.2f')} | "
             f"{_fmt(r['positive_power'] and 1e3 * r['positive_power'])} |")
@@ -535,7 +714,8 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
 
     out, runs = Path(cfg.out), Path(cfg.runs)
     groups = expert_groups(cells)
-    colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3"}
+    colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3",
+              "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "torque-sac-pink": "C6", "torque-bc": "C8"}
     # learning curves: eval v_x, mean cost (display units) and episode reward vs env steps
     unit = {"power": (1e3, "mW"), "bending_rate": (1.0, "rad²/s²"), "torque_rate": (1e12, "(µN·m)²/s²")}
     fig, axes = plt.subplots(3, len(groups), figsize=(4.2 * len(groups), 9), squeeze=False)
@@ -557,8 +737,8 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
                         rr = [r for r in csv.DictReader(fh) if r.get(key)]
                     if rr:
                         ax.plot([float(r["timesteps"]) for r in rr], [scale * float(r[key]) for r in rr], "o-",
-                                ms=2, color=colors[c.agent], alpha=0.8,
-                                label=f"ppo-{c.agent}" if s == cfg.seeds[0] else None)
+                                ms=2, color=colors.get(c.agent, "C7"), alpha=0.8,
+                                label=(c.spec.label if c.spec else c.agent) if s == cfg.seeds[0] else None)
             for p, ls in (("expert", "--"), ("expert-matched", ":"), ("expert-optimal", "-.")):
                 ev = _load(ed / f"{p}.json")
                 k = "episode_reward" if key == "mean_reward" else key
@@ -581,7 +761,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
         for r in rows:
             if (r["env"], r["cost"], r["dynamics"]) != g:
                 continue
-            agent = r["agent"].replace("ppo-", "")
+            agent = LABEL_TO_AGENT.get(r["agent"], r["agent"])
             ev = r["_evals"][0]
             if not ev.get("joint_amplitudes"):
                 continue
@@ -603,7 +783,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
         for r in rows:
             if (r["env"], r["cost"], r["dynamics"]) != g:
                 continue
-            agent = r["agent"].replace("ppo-", "")
+            agent = LABEL_TO_AGENT.get(r["agent"], r["agent"])
             tr = r["_evals"][0].get("speed_trace")
             if tr:
                 ax.plot(tr["t"], 1e3 * np.asarray(tr["vbar_x"]), color=colors.get(agent, "C3"), label=r["agent"],
@@ -650,7 +830,7 @@ def main(argv=None) -> int:
     runs, out = Path(cfg.runs), Path(cfg.out)
     runs.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
-    s1 = stage1()
+    s1 = stage1(cfg.agents)
     if not cfg.report_only:
         from swimenv.rl.grid import RayScheduler
 

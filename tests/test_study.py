@@ -1,0 +1,78 @@
+"""The RL study's agents (experiments/rl_vs_expert.py, issue 12): cells, budgets, run folders, jobs,
+and the table's target-speed marks, on a synthetic runs folder (no training)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def study():
+    sys.path.insert(0, str(REPO / "experiments"))
+    try:
+        import rl_vs_expert
+    finally:
+        sys.path.pop(0)
+    return rl_vs_expert
+
+
+def test_agents_cells_budgets_and_folders(study, tmp_path):
+    cfg = study.Config(runs=str(tmp_path)).finalize()
+    cells = study.stage1(cfg.agents)
+    names = {(c.dynamics, c.agent) for c in cells}
+    # every agent on nonlinear; the optimum-bound ones (CMA-ES, BC, from the paper's gait) not on bilinear
+    assert {a for d, a in names if d == "nonlinear"} == set(cfg.agents)
+    assert ("bilinear", "gait-cmaes") not in names and ("bilinear", "torque-bc") not in names
+    cm = study.Cell(study.JELLY, "power", "nonlinear", "gait-cmaes")
+    assert cm.dir(tmp_path, 1) == tmp_path / "gait-cmaes" / "Jellyfish-v0" / "power" / "nonlinear-6s" / "seed1"
+    assert study.budget(cfg, cm) == cfg.cmaes_generations
+    sac = study.Cell(study.JELLY, "power", "nonlinear", "torque-sac-pink")
+    job = study.train_job(cfg, sac, 0)
+    assert (job["algo"], job["noise"], job["mode"], job["n_envs"], job["config"]) == ("sac", "pink", "torque", 0, "")
+    assert job["timesteps"] == cfg.offpolicy_timesteps
+    gait = study.train_job(cfg, study.Cell(study.JELLY, "power", "nonlinear", "gait-paper"), 0)
+    assert gait["env_kwargs"] == {"gait_center": "paper"} and gait["eval_freq"] == cfg.eval_freq // 10
+    cmj = study.train_job(cfg, cm, 2)
+    assert cmj["kind"] == "cmaes" and cmj["env_kwargs"]["episode_seconds"] == study.CMAES_EPISODE_SECONDS
+    bc = study.train_job(cfg, study.Cell(study.JELLY, "power", "nonlinear", "torque-bc"), 0)
+    assert bc["demos"] == str(tmp_path / "demos")
+    # a quick run keeps the three PPO agents of the 10-minute smoke test
+    assert study.Config(quick=True).finalize().agents == study.AGENTS
+
+
+def _write(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data))
+
+
+def test_table_marks_seeds_off_the_target_speed_and_counts_those_near_the_optimum(study, tmp_path):
+    """Three seeds: on target at 1.05x the optimum (counts), 10% slow at 1.0x (does not: off the
+    target speed), on target at 1.2x (does not: above 1.1x). The row shows 2/3 seeds at the target
+    speed and 1/3 reaching the optimum."""
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    cfg = study.Config(runs=str(runs), out=str(out), agents=("gait",)).finalize()
+    base = runs / "Jellyfish-v0" / "power" / "nonlinear"
+    ev = {"target_speed": -0.1, "rk4_step": 1e-3, "self_contact_rate": 0.0, "success_rate": 1.0}
+    for p in study.EXPERTS:
+        _write(base / f"{p}.json", {**ev, "policy": p, "mean_cost": 1e-3, "v_x": -0.1})
+    for s, (v, c) in enumerate([(-0.1, 1.05e-3), (-0.09, 1.0e-3), (-0.1, 1.2e-3)]):
+        d = base / "gait" / f"seed{s}"
+        _write(d / "evaluation.json", {**ev, "mean_cost": c, "v_x": v})
+        _write(d / "result.json", {"num_timesteps": 1000, "total_seconds": 60.0})
+    cells = [study.Cell(study.JELLY, "power", "nonlinear", "gait")]
+    rows = study.collect(cfg, cells)
+    row = next(r for r in rows if r["agent"] == "ppo-gait")
+    assert row["at_target"] == pytest.approx(2 / 3)
+    assert row["reach_optimum"] == 1
+    assert row["budget"] == "1,000 strokes"
+    study.write_tables(cfg, rows)
+    md = (out / "rl_vs_expert.md").read_text()
+    line = next(x for x in md.splitlines() if "| ppo-gait |" in x)
+    cols = [c.strip() for c in line.split("|")]
+    assert "2/3" in cols and "1/3" in cols
