@@ -38,10 +38,12 @@ class Config:
     """cells as env_id:cost:dynamics"""
     sigma0: float = 0.2
     eval_episodes: int = 4
-    searches: tuple[str, ...] = ("2:600:32:0", "6:300:24:0,1,2")
-    """searches as episode_seconds:generations:popsize:seeds (seeds comma-separated). A 2 s episode's
-    return (the env's default length) weights the start-up's speed penalty ~15%, enough to rank a
-    gait of 13% more power level with the optimum; 6 s episodes rank them apart"""
+    searches: tuple[str, ...] = ("2:600:32:0", "6:300:24:0", "6:100:24:0,1,2:paper")
+    """searches as episode_seconds:generations:popsize:seeds[:paper] (seeds comma-separated; ``paper``:
+    actions relative to the paper's gait, gait_center="paper", so the search starts there instead of
+    at no stroke). A 2 s episode's return (the env's default length) weights the start-up's speed
+    penalty ~15%, enough to rank a gait of 13% more power level with the optimum; 6 s episodes rank
+    them apart"""
     runs: str = str(HERE / "runs" / "gait-cmaes")
     out: str = str(HERE / "results")
     report_only: bool = False
@@ -94,13 +96,16 @@ def main(argv=None) -> int:
         env_id, cost, dyn = cell.split(":")
         ref = yardstick(env_id, cost, dyn)
         for spec in cfg.searches:
-            eps_s, gens, pop, seeds = spec.split(":")
+            eps_s, gens, pop, seeds, *center = spec.split(":")
             eps, gens, pop = float(eps_s), int(gens), int(pop)
+            center = center[0] if center else "zero"
             for seed in [int(x) for x in seeds.split(",")]:
                 # 2 s episodes (the env's default) in <dynamics>/, others in <dynamics>-<T>s/
-                sub = dyn if eps == 2.0 else f"{dyn}-{eps:g}s"
+                sub = (dyn if eps == 2.0 else f"{dyn}-{eps:g}s") + ("" if center == "zero" else f"-{center}")
                 d = Path(cfg.runs) / env_id.split("/")[-1] / cost / sub / f"seed{seed}"
                 kw = {"cost": cost, "dynamics": dyn} if eps == 2.0 else {"cost": cost, "dynamics": dyn, "episode_seconds": eps}
+                if center != "zero":
+                    kw["gait_center"] = center
                 done = (d / "result.json").exists() and json.loads((d / "result.json").read_text())["generations"] >= gens
                 if cfg.report_only or done:
                     if not (d / "result.json").exists():
@@ -113,7 +118,7 @@ def main(argv=None) -> int:
                                                    seed=seed, out=d, eval_episodes=cfg.eval_episodes,
                                                    log=lambda s, c=cell: print(f"[{c}] {s}", flush=True)))
                 on_target = abs(res["v_x"] - ref["target_speed"]) <= 0.05 * abs(ref["target_speed"])
-                rows.append({"cell": cell, "seed": seed, "episode_seconds": eps, "popsize": res["evaluations"] // max(1, res["generations"]),
+                rows.append({"cell": cell, "seed": seed, "episode_seconds": eps, "start": center, "popsize": res["evaluations"] // max(1, res["generations"]),
                              "generations": res["generations"], "episodes": res["evaluations"],
                              "minutes": res["seconds"] / 60, "v_x": res["v_x"], "on_target": on_target,
                              "mean_cost": res["mean_cost"], "cost_vs_optimum": res["mean_cost"] / ref["optimum_cost"],
@@ -122,10 +127,11 @@ def main(argv=None) -> int:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "gait_interface.json").write_text(json.dumps(rows, indent=1))
-    lines = ["| cell | episode (s) | seed | generations x pop | episodes | min | v_x (mm/s) | ±5% | mean cost (mW) | "
-             "/ optimum | / paper c_ref | ω (rad/s) | optimum ω | peak phasor (rad) |", "|" + "---|" * 14]
+    lines = ["| cell | start | episode (s) | seed | generations x pop | episodes | min | v_x (mm/s) | ±5% | "
+             "mean cost (mW) | / optimum | / paper c_ref | ω (rad/s) | optimum ω | peak phasor (rad) |", "|" + "---|" * 15]
     for r in rows:
-        lines.append(f"| {r['cell']} | {r['episode_seconds']:g} | {r['seed']} | {r['generations']} x {r['popsize']} | "
+        lines.append(f"| {r['cell']} | {'no stroke' if r['start'] == 'zero' else 'paper gait'} | {r['episode_seconds']:g} | "
+                     f"{r['seed']} | {r['generations']} x {r['popsize']} | "
                      f"{r['episodes']:,} | {r['minutes']:.0f} | "
                      f"{1e3 * r['v_x']:.1f} | {'yes' if r['on_target'] else 'NO'} | {1e3 * r['mean_cost']:.3f} | "
                      f"{r['cost_vs_optimum']:.3f} | {r['cost_vs_paper']:.3f} | {r['omega']:.1f} | "

@@ -104,10 +104,12 @@ SPECS = {s.name: s for s in (
               env=(("gait_center", "paper"),)),
     AgentSpec("gait-cmaes", "cmaes-gait", "gait", algo="cmaes", kind="cmaes", budget="cmaes_generations",
               dynamics=("nonlinear",)),
+    AgentSpec("gait-cmaes-paper", "cmaes-gait (from paper)", "gait", algo="cmaes", kind="cmaes",
+              budget="cmaes_paper_generations", dynamics=("nonlinear",), env=(("gait_center", "paper"),)),
     AgentSpec("torque-sac-pink", "sac-pink-torque", "torque", algo="sac", noise="pink", budget="offpolicy_timesteps"),
     AgentSpec("torque-bc", "bc+ppo-torque", "torque", demos=True, budget="bc_timesteps", dynamics=("nonlinear",)),
 )}
-NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "torque-sac-pink", "torque-bc")
+NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "gait-cmaes-paper", "torque-sac-pink", "torque-bc")
 LABEL_TO_AGENT = {s.label: s.name for s in SPECS.values()}
 CMAES_EPISODE_SECONDS = 6.0  # the black-box search's episodes (experiments/gait_interface.py: why not 2 s)
 CMAES_POPSIZE = 24
@@ -149,7 +151,9 @@ class Config:
     gait_timesteps: int = 100_000
     """decisions (strokes) per training of the gait-interface PPO agent"""
     cmaes_generations: int = 300
-    """generations of 24 episodes of 6 s per CMA-ES gait search"""
+    """generations of 24 episodes of 6 s per CMA-ES gait search from no stroke"""
+    cmaes_paper_generations: int = 100
+    """... from the paper's gait (gait_center="paper")"""
     offpolicy_timesteps: int = 300_000
     """env steps per training of the off-policy torque agent"""
     bc_timesteps: int = 300_000
@@ -217,7 +221,9 @@ class Cell:
     def dir(self, runs: Path, seed: int | None = None) -> Path:
         env = self.env_id.split("/")[-1]
         if self.spec is not None and self.spec.kind == "cmaes":  # shared with experiments/gait_interface.py
-            d = runs / "gait-cmaes" / env / self.cost / f"{self.dynamics}-{CMAES_EPISODE_SECONDS:g}s"
+            center = dict(self.spec.env).get("gait_center", "zero")
+            d = (runs / "gait-cmaes" / env / self.cost
+                 / (f"{self.dynamics}-{CMAES_EPISODE_SECONDS:g}s" + ("" if center == "zero" else f"-{center}")))
         else:
             d = runs / env / self.cost / self.dynamics / self.agent
         return d / f"seed{seed}" if seed is not None else d
@@ -457,8 +463,9 @@ def train_job(cfg: Config, cell: Cell, seed: int) -> dict:
            "episodes": cfg.eval_episodes, "demos": str(demos_dir(cfg, cell)) if spec.demos else "",
            "demos_episodes": cfg.demos_episodes, "env_kwargs": dict(spec.env)}
     if spec.kind == "cmaes":
-        job.update(env_kwargs={"cost": cell.cost, "dynamics": cell.dynamics, "episode_seconds": CMAES_EPISODE_SECONDS},
-                   popsize=CMAES_POPSIZE)
+        # the same kwargs as experiments/gait_interface.py's 6 s searches (they share the folders)
+        job.update(env_kwargs={"cost": cell.cost, "dynamics": cell.dynamics, "episode_seconds": CMAES_EPISODE_SECONDS,
+                               **dict(spec.env)}, popsize=CMAES_POPSIZE)
     return job
 
 
@@ -715,7 +722,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
     out, runs = Path(cfg.out), Path(cfg.runs)
     groups = expert_groups(cells)
     colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3",
-              "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "torque-sac-pink": "C6", "torque-bc": "C8"}
+              "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "gait-cmaes-paper": "C5", "torque-sac-pink": "C6", "torque-bc": "C8"}
     # learning curves: eval v_x, mean cost (display units) and episode reward vs env steps
     unit = {"power": (1e3, "mW"), "bending_rate": (1.0, "rad²/s²"), "torque_rate": (1e12, "(µN·m)²/s²")}
     fig, axes = plt.subplots(3, len(groups), figsize=(4.2 * len(groups), 9), squeeze=False)

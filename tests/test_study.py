@@ -32,6 +32,9 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     cm = study.Cell(study.JELLY, "power", "nonlinear", "gait-cmaes")
     assert cm.dir(tmp_path, 1) == tmp_path / "gait-cmaes" / "Jellyfish-v0" / "power" / "nonlinear-6s" / "seed1"
     assert study.budget(cfg, cm) == cfg.cmaes_generations
+    cmp = study.Cell(study.JELLY, "power", "nonlinear", "gait-cmaes-paper")
+    assert cmp.dir(tmp_path, 0).parent.name == "nonlinear-6s-paper"  # experiments/gait_interface.py's folder
+    assert study.train_job(cfg, cmp, 0)["env_kwargs"]["gait_center"] == "paper"
     sac = study.Cell(study.JELLY, "power", "nonlinear", "torque-sac-pink")
     job = study.train_job(cfg, sac, 0)
     assert (job["algo"], job["noise"], job["mode"], job["n_envs"], job["config"]) == ("sac", "pink", "torque", 0, "")
