@@ -8,7 +8,8 @@
 # * n_envs 16, train_freq 1, gradient_steps 2: a vector step advances 16 bodies by 1 ms each, so
 #   one update per 8 env steps. At 1 ms consecutive transitions are nearly identical and an update
 #   per env step (rl-zoo's 1:1 at 25-50 ms control periods) would cost ~16x more wall time for
-#   little more information. Measured on 2 shared cores (one torch thread): THROUGHPUT.
+#   little more information. Measured on 2 cores shared with two other trainings (one torch thread):
+#   347 env steps/s with pink noise over 150k steps (experiments/runs/screening/torque-sac-pink).
 # * buffer_size 3e5 (= 300 s of body time, 150 episodes): the checkpoint saves it (about 120 MB,
 #   float32 obs 40 + next obs 40 + action 17) every save_seconds (300 s) at most.
 # * learning_starts 4000: rl-zoo's 1e4 of uniformly random torques would only fill the buffer with
@@ -19,6 +20,9 @@
 #   torques of 5-8% of the limit already spin the light links past 300 rad/s (ppo.yml).
 #   swimenv.rl.noise.init_actor applies log_std_init (SB3 uses it only with gSDE) and scales the
 #   initial mean layer by 0.01 as PPO's init does (SB3's default gives mean torques ~0.3 of the limit).
+# * ent_coef auto_0.001 (auto-tuned from 0.001, SB3 starts at 1): with normalised returns Q is O(1)
+#   while log pi ~ +35 at sd 0.03 on 17 joints, so alpha = 1 makes the entropy term ~30x the Q-values:
+#   measured, alpha was still 0.75 after 11k steps and every episode ended within ~6 control steps.
 # * normalize: observations and rewards, the reward NOT clipped (clip_reward 1e9): the divergence
 #   penalty must stay worse than any remainder of the episode (ppo.yml).
 # * sde_sample_freq 64 (64 ms, ~0.4 stroke) for --noise gsde; unused otherwise.
@@ -37,7 +41,7 @@ swimenv/Jellyfish-v0: &torque
   gamma: 0.9995
   train_freq: 1
   gradient_steps: 2
-  ent_coef: auto
+  ent_coef: auto_0.001
   target_entropy: -35.0
   sde_sample_freq: 64
   policy_kwargs: "dict(log_std_init=-3.5, net_arch=[256, 256])"

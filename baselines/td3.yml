@@ -5,7 +5,7 @@
 # Changes, and why:
 # * gamma 0.9995 at 1 ms (torque) / 0.9975 at 5 ms (servo): rl-zoo's horizon translated to our
 #   control period, 2 s = one episode (ppo.yml).
-# * n_envs 16, train_freq 1, gradient_steps 2: one update per 8 env steps at 1 ms (sac.yml: THROUGHPUT).
+# * n_envs 16, train_freq 1, gradient_steps 2: one update per 8 env steps at 1 ms (sac.yml).
 # * noise_std 0.03 (rl-zoo's keys noise_type / noise_std; --noise white = NormalActionNoise,
 #   --noise pink = pink.PinkActionNoise of the same sd): torque noise of 5-8% of the limit already
 #   kills the torque-mode bodies (ppo.yml), 0.1 would.

@@ -3,12 +3,12 @@
 # Start: rl-zoo's MuJoCo TQC entries (Swimmer-v4: sb3-contrib defaults, learning_starts 1e4,
 # gamma 0.999; 5 quantile critics x 25 quantiles, 2 dropped per net). The changes are those of
 # sac.yml, for the same reasons: gamma 0.9995 at 1 ms (torque) / 0.9975 at 5 ms (servo) = a 2 s
-# horizon; n_envs 16 with train_freq 1, gradient_steps 2 (one update per 8 env steps at 1 ms:
-# THROUGHPUT); buffer 3e5; learning_starts 4000; log_std_init -3.5 and target_entropy -35 (sd 0.03
+# horizon; n_envs 16 with train_freq 1, gradient_steps 2 (one update per 8 env steps at 1 ms,
+# sac.yml); buffer 3e5; learning_starts 4000; log_std_init -3.5 and target_entropy -35 (sd 0.03
 # per joint: larger random torques kill the torque-mode bodies); reward normalised, NOT clipped
-# (clip_reward 1e9, ppo.yml); sde_sample_freq for --noise gsde.
-# Critics: 2 x [256, 256] (the default is 2 critics of [256, 256] for TQC too? no: 2 critics with
-# n_quantiles 25 each); kept at sb3-contrib's defaults.
+# (clip_reward 1e9, ppo.yml); ent_coef auto_0.001 (sac.yml: alpha = 1 lets the entropy term swamp
+# the normalised Q-values); sde_sample_freq for --noise gsde. Critics: sb3-contrib's defaults
+# (2 critics of [256, 256], 25 quantiles each).
 
 swimenv/Jellyfish-v0: &torque
   n_timesteps: !!float 3e5
@@ -23,7 +23,7 @@ swimenv/Jellyfish-v0: &torque
   gamma: 0.9995
   train_freq: 1
   gradient_steps: 2
-  ent_coef: auto
+  ent_coef: auto_0.001
   target_entropy: -35.0
   top_quantiles_to_drop_per_net: 2
   sde_sample_freq: 64
