@@ -38,12 +38,13 @@ class Config:
     """cells as env_id:cost:dynamics"""
     sigma0: float = 0.2
     eval_episodes: int = 4
-    searches: tuple[str, ...] = ("2:600:32:0", "6:300:24:0", "6:100:24:0,1,2:paper")
-    """searches as episode_seconds:generations:popsize:seeds[:paper] (seeds comma-separated; ``paper``:
-    actions relative to the paper's gait, gait_center="paper", so the search starts there instead of
-    at no stroke). A 2 s episode's return (the env's default length) weights the start-up's speed
-    penalty ~15%, enough to rank a gait of 13% more power level with the optimum; 6 s episodes rank
-    them apart"""
+    searches: tuple[str, ...] = ("2:600:32:0", "6:300:24:0", "6:100:24:0,1,2:paper:0.05")
+    """searches as episode_seconds:generations:popsize:seeds[:paper[:sigma0]] (seeds comma-separated;
+    ``paper``: actions relative to the paper's gait, gait_center="paper", so the search starts there
+    instead of at no stroke; sigma0 then defaults to 0.05: with 0.2 (0.57 rad per phasor component)
+    no candidate of the first 13 generations swam faster than 6 mm/s). A 2 s episode's return (the
+    env's default length) weights the start-up's speed penalty ~15%, enough to rank a gait of 13% more
+    power level with the optimum; 6 s episodes rank them apart"""
     runs: str = str(HERE / "runs" / "gait-cmaes")
     out: str = str(HERE / "results")
     report_only: bool = False
@@ -96,9 +97,10 @@ def main(argv=None) -> int:
         env_id, cost, dyn = cell.split(":")
         ref = yardstick(env_id, cost, dyn)
         for spec in cfg.searches:
-            eps_s, gens, pop, seeds, *center = spec.split(":")
+            eps_s, gens, pop, seeds, *rest = spec.split(":")
             eps, gens, pop = float(eps_s), int(gens), int(pop)
-            center = center[0] if center else "zero"
+            center = rest[0] if rest else "zero"
+            sigma0 = float(rest[1]) if len(rest) > 1 else (cfg.sigma0 if center == "zero" else 0.05)
             for seed in [int(x) for x in seeds.split(",")]:
                 # 2 s episodes (the env's default) in <dynamics>/, others in <dynamics>-<T>s/
                 sub = (dyn if eps == 2.0 else f"{dyn}-{eps:g}s") + ("" if center == "zero" else f"-{center}")
@@ -114,7 +116,7 @@ def main(argv=None) -> int:
                 else:
                     print(f"[{cell} seed {seed}, {eps:g} s episodes] CMA-ES, {gens} generations of {pop}", flush=True)
                     res = asdict(cmaes_gait_search(env_id, env_kwargs=kw,
-                                                   generations=gens, popsize=pop, sigma0=cfg.sigma0,
+                                                   generations=gens, popsize=pop, sigma0=sigma0,
                                                    seed=seed, out=d, eval_episodes=cfg.eval_episodes,
                                                    log=lambda s, c=cell: print(f"[{c}] {s}", flush=True)))
                 on_target = abs(res["v_x"] - ref["target_speed"]) <= 0.05 * abs(ref["target_speed"])

@@ -89,6 +89,11 @@ class AgentSpec:
     dynamics: tuple[str, ...] = ("bilinear", "nonlinear")
     env: tuple = ()
     """extra env kwargs as (name, value) pairs"""
+    popsize: int = 24
+    sigma0: float = 0.2
+    """CMA-ES's population and initial step size (``cmaes`` only)"""
+    seeds: tuple[int, ...] | None = None
+    """its seeds (None: the Config's)"""
 
 
 SPECS = {s.name: s for s in (
@@ -102,17 +107,18 @@ SPECS = {s.name: s for s in (
     # bilinear model's optimum, -70 mm/s on the nonlinear body, not that body's optimum
     AgentSpec("gait-paper", "ppo-gait (from paper)", "gait", budget="gait_timesteps", dynamics=("nonlinear",),
               env=(("gait_center", "paper"),)),
+    # the searches of experiments/gait_interface.py (the same folders): from no stroke on 2 s episodes
+    # (the env's default), and from the paper's gait on 6 s episodes (why 6 s: that script)
     AgentSpec("gait-cmaes", "cmaes-gait", "gait", algo="cmaes", kind="cmaes", budget="cmaes_generations",
-              dynamics=("nonlinear",)),
+              popsize=32, sigma0=0.2, seeds=(0,)),  # 20-29 min per search: one seed
     AgentSpec("gait-cmaes-paper", "cmaes-gait (from paper)", "gait", algo="cmaes", kind="cmaes",
-              budget="cmaes_paper_generations", dynamics=("nonlinear",), env=(("gait_center", "paper"),)),
+              budget="cmaes_paper_generations", dynamics=("nonlinear",), popsize=24, sigma0=0.05,
+              env=(("episode_seconds", 6.0), ("gait_center", "paper"))),
     AgentSpec("torque-sac-pink", "sac-pink-torque", "torque", algo="sac", noise="pink", budget="offpolicy_timesteps"),
     AgentSpec("torque-bc", "bc+ppo-torque", "torque", demos=True, budget="bc_timesteps", dynamics=("nonlinear",)),
 )}
 NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "gait-cmaes-paper", "torque-sac-pink", "torque-bc")
 LABEL_TO_AGENT = {s.label: s.name for s in SPECS.values()}
-CMAES_EPISODE_SECONDS = 6.0  # the black-box search's episodes (experiments/gait_interface.py: why not 2 s)
-CMAES_POPSIZE = 24
 
 
 @dataclass
@@ -150,10 +156,10 @@ class Config:
     """agents of the Jellyfish / power cells (names of SPECS)"""
     gait_timesteps: int = 100_000
     """decisions (strokes) per training of the gait-interface PPO agent"""
-    cmaes_generations: int = 300
-    """generations of 24 episodes of 6 s per CMA-ES gait search from no stroke"""
+    cmaes_generations: int = 600
+    """generations of 32 episodes of 2 s per CMA-ES gait search from no stroke"""
     cmaes_paper_generations: int = 100
-    """... from the paper's gait (gait_center="paper")"""
+    """generations of 24 episodes of 6 s per CMA-ES search from the paper's gait (gait_center="paper")"""
     offpolicy_timesteps: int = 300_000
     """env steps per training of the off-policy torque agent"""
     bc_timesteps: int = 300_000
@@ -221,9 +227,10 @@ class Cell:
     def dir(self, runs: Path, seed: int | None = None) -> Path:
         env = self.env_id.split("/")[-1]
         if self.spec is not None and self.spec.kind == "cmaes":  # shared with experiments/gait_interface.py
-            center = dict(self.spec.env).get("gait_center", "zero")
+            kw = dict(self.spec.env)
+            eps, center = float(kw.get("episode_seconds", 2.0)), kw.get("gait_center", "zero")
             d = (runs / "gait-cmaes" / env / self.cost
-                 / (f"{self.dynamics}-{CMAES_EPISODE_SECONDS:g}s" + ("" if center == "zero" else f"-{center}")))
+                 / ((self.dynamics if eps == 2.0 else f"{self.dynamics}-{eps:g}s") + ("" if center == "zero" else f"-{center}")))
         else:
             d = runs / env / self.cost / self.dynamics / self.agent
         return d / f"seed{seed}" if seed is not None else d
@@ -246,6 +253,14 @@ def budget(cfg: Config, cell: Cell) -> int:
         n = getattr(cfg, cell.spec.budget) if cell.spec is not None else cfg.timesteps
         return min(n, cfg.timesteps) if cfg.quick and cell.spec.kind == "train" else n
     return cfg.stage2_timesteps or cfg.timesteps
+
+
+def seeds_of(cfg: Config, cell: Cell) -> tuple[int, ...]:
+    """The seeds of a cell: the Config's, or those of its agent's spec among them."""
+    sp = cell.spec
+    if sp is None or sp.seeds is None:
+        return tuple(cfg.seeds)
+    return tuple(s for s in sp.seeds if s in cfg.seeds)
 
 
 def demos_dir(cfg: Config, cell: Cell) -> Path:
@@ -369,7 +384,7 @@ def run_job(job: dict) -> None:
         from swimenv.rl.blackbox import cmaes_gait_search
 
         res = cmaes_gait_search(job["env_id"], env_kwargs=job["env_kwargs"], generations=job["timesteps"],
-                                popsize=job["popsize"], sigma0=0.2, seed=job["seed"], out=d,
+                                popsize=job["popsize"], sigma0=job["sigma0"], seed=job["seed"], out=d,
                                 eval_episodes=job["eval_episodes_curve"],
                                 log=lambda m: print(f"{PROGRESS} {m.split()[1].split('/')[0]} {job['timesteps']}"
                                                     if m.startswith("generation") else f"{_label(job)} {m}", flush=True))
@@ -464,8 +479,8 @@ def train_job(cfg: Config, cell: Cell, seed: int) -> dict:
            "demos_episodes": cfg.demos_episodes, "env_kwargs": dict(spec.env)}
     if spec.kind == "cmaes":
         # the same kwargs as experiments/gait_interface.py's 6 s searches (they share the folders)
-        job.update(env_kwargs={"cost": cell.cost, "dynamics": cell.dynamics, "episode_seconds": CMAES_EPISODE_SECONDS,
-                               **dict(spec.env)}, popsize=CMAES_POPSIZE)
+        job.update(env_kwargs={"cost": cell.cost, "dynamics": cell.dynamics, **dict(spec.env)}, popsize=spec.popsize,
+                   sigma0=spec.sigma0)
     return job
 
 
@@ -550,7 +565,7 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
             if c.group != group:
                 continue
             evs, results = [], []
-            for s in cfg.seeds:
+            for s in seeds_of(cfg, c):
                 d = c.dir(runs, s)
                 ev, res = _load(d / "evaluation.json"), _load(d / "result.json")
                 if ev is not None and res is not None:
@@ -585,7 +600,7 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
                               ("_optimal", experts["expert-optimal"])):
                 row[f"cost_ratio{name}"] = _ms([_ratio(e, ref, "mean_cost") for e in evs])[0]
                 row[f"speed_ratio{name}"] = _ms([_ratio(e, ref, "v_x") for e in evs])[0]
-            runs_info = [_load(c.dir(runs, s) / "run.json") or {} for s in cfg.seeds]
+            runs_info = [_load(c.dir(runs, s) / "run.json") or {} for s in seeds_of(cfg, c)]
             # trainings before the step was recorded all used 1 ms RK4 steps (the old default of every mode)
             row["train_rk4_step"] = max(r.get("rk4_step", 1e-3) for r in runs_info)
             row["eval_rk4_step"] = max(e.get("rk4_step") or float("nan") for e in evs)
@@ -736,7 +751,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
             for c in cells:
                 if c.group != g:
                     continue
-                for s in cfg.seeds:
+                for s in seeds_of(cfg, c):
                     p = c.dir(runs, s) / "eval.csv"
                     if not p.exists():
                         continue
@@ -745,7 +760,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
                     if rr:
                         ax.plot([float(r["timesteps"]) for r in rr], [scale * float(r[key]) for r in rr], "o-",
                                 ms=2, color=colors.get(c.agent, "C7"), alpha=0.8,
-                                label=(c.spec.label if c.spec else c.agent) if s == cfg.seeds[0] else None)
+                                label=(c.spec.label if c.spec else c.agent) if s == seeds_of(cfg, c)[0] else None)
             for p, ls in (("expert", "--"), ("expert-matched", ":"), ("expert-optimal", "-.")):
                 ev = _load(ed / f"{p}.json")
                 k = "episode_reward" if key == "mean_reward" else key
@@ -813,9 +828,9 @@ def choose_best(cfg: Config) -> str | None:
     scores = {}
     for a in AGENTS:
         c = Cell(JELLY, "power", "nonlinear", a)
-        if not all(cell_done(cfg, c, s) for s in cfg.seeds):
+        if not all(cell_done(cfg, c, s) for s in seeds_of(cfg, c)):
             return None
-        evs = [_load(c.dir(runs, s) / "evaluation.json") for s in cfg.seeds]
+        evs = [_load(c.dir(runs, s) / "evaluation.json") for s in seeds_of(cfg, c)]
         succ = np.mean([e.get("success_rate") or 0.0 for e in evs])
         speed_err = np.mean([abs((e.get("v_x") or 0.0) / e.get("target_speed", -0.1) - 1) for e in evs])
         cost = np.mean([e.get("mean_cost") if e.get("mean_cost") is not None else np.inf for e in evs])
@@ -829,7 +844,7 @@ def earlier_cells(cfg: Config, best: str) -> list[Cell]:
     runs = Path(cfg.runs)
     return [Cell(c.env_id, c.cost, c.dynamics, a) for c in stage2(best) for a in AGENTS
             if a != best and any((Cell(c.env_id, c.cost, c.dynamics, a).dir(runs, s) / "evaluation.json").exists()
-                                 for s in cfg.seeds)]
+                                 for s in seeds_of(cfg, c))]
 
 
 def main(argv=None) -> int:
@@ -847,7 +862,7 @@ def main(argv=None) -> int:
             if not expert_done(cfg, g):
                 sched.submit(expert_job(cfg, g))
         for c in s1:
-            for s in cfg.seeds:
+            for s in seeds_of(cfg, c):
                 if (job := job_for(cfg, c, s)) is not None:
                     sched.submit(job)
         # stage 2 needs the best agent of the Jellyfish/power/nonlinear cells
@@ -861,11 +876,11 @@ def main(argv=None) -> int:
             best = choose_best(cfg)
         print(f"best agent for the other costs / Leech: ppo-{best}", flush=True)
         for c in stage2(best):
-            for s in cfg.seeds:
+            for s in seeds_of(cfg, c):
                 if (job := job_for(cfg, c, s)) is not None:
                     sched.submit(job)
         for c in earlier_cells(cfg, best):  # kept as they are; only their evaluation is refreshed
-            for s in cfg.seeds:
+            for s in seeds_of(cfg, c):
                 d = c.dir(runs, s)
                 if (d / "result.json").exists() and not evaluation_current(d / "evaluation.json"):
                     sched.submit(evaluate_job(cfg, c, s))

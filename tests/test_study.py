@@ -26,15 +26,18 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     cfg = study.Config(runs=str(tmp_path)).finalize()
     cells = study.stage1(cfg.agents)
     names = {(c.dynamics, c.agent) for c in cells}
-    # every agent on nonlinear; the optimum-bound ones (CMA-ES, BC, from the paper's gait) not on bilinear
+    # every agent on nonlinear; the ones started from the paper's gait or the expert not on bilinear
     assert {a for d, a in names if d == "nonlinear"} == set(cfg.agents)
-    assert ("bilinear", "gait-cmaes") not in names and ("bilinear", "torque-bc") not in names
+    assert ("bilinear", "gait-cmaes-paper") not in names and ("bilinear", "torque-bc") not in names
+    assert ("bilinear", "gait-cmaes") in names
     cm = study.Cell(study.JELLY, "power", "nonlinear", "gait-cmaes")
-    assert cm.dir(tmp_path, 1) == tmp_path / "gait-cmaes" / "Jellyfish-v0" / "power" / "nonlinear-6s" / "seed1"
+    assert cm.dir(tmp_path, 1) == tmp_path / "gait-cmaes" / "Jellyfish-v0" / "power" / "nonlinear" / "seed1"
     assert study.budget(cfg, cm) == cfg.cmaes_generations
     cmp = study.Cell(study.JELLY, "power", "nonlinear", "gait-cmaes-paper")
     assert cmp.dir(tmp_path, 0).parent.name == "nonlinear-6s-paper"  # experiments/gait_interface.py's folder
-    assert study.train_job(cfg, cmp, 0)["env_kwargs"]["gait_center"] == "paper"
+    pj = study.train_job(cfg, cmp, 0)
+    assert pj["env_kwargs"]["gait_center"] == "paper" and pj["env_kwargs"]["episode_seconds"] == 6.0
+    assert (pj["popsize"], pj["sigma0"]) == (24, 0.05)
     sac = study.Cell(study.JELLY, "power", "nonlinear", "torque-sac-pink")
     job = study.train_job(cfg, sac, 0)
     assert (job["algo"], job["noise"], job["mode"], job["n_envs"], job["config"]) == ("sac", "pink", "torque", 0, "")
@@ -42,7 +45,7 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     gait = study.train_job(cfg, study.Cell(study.JELLY, "power", "nonlinear", "gait-paper"), 0)
     assert gait["env_kwargs"] == {"gait_center": "paper"} and gait["eval_freq"] == cfg.eval_freq // 10
     cmj = study.train_job(cfg, cm, 2)
-    assert cmj["kind"] == "cmaes" and cmj["env_kwargs"]["episode_seconds"] == study.CMAES_EPISODE_SECONDS
+    assert cmj["kind"] == "cmaes" and cmj["popsize"] == 32 and "episode_seconds" not in cmj["env_kwargs"]
     bc = study.train_job(cfg, study.Cell(study.JELLY, "power", "nonlinear", "torque-bc"), 0)
     assert bc["demos"] == str(tmp_path / "demos")
     # a quick run keeps the three PPO agents of the 10-minute smoke test
