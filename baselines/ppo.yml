@@ -68,20 +68,28 @@ swimenv/Jellyfish-v0:residual: &residual
 # the same 2 s as the other modes); 32 bodies x 16 strokes = 512 decisions per rollout. Episodes of
 # 6 s: a 2 s episode's return weights the start-up (the speed average's transient) so much that a
 # gait of 13% more power than the optimum returns as much (-1566 vs -1565, CMA-ES, see README);
-# at 6 s the optimum's return leads it by 25%. log_std_init -1.5: action noise sd 0.22 of the
-# phasor range (0.63 rad), enough to explore, small enough that most strokes stay clear of self-contact.
+# at 6 s the optimum's return leads it by 25%. log_std_init -3.5: action noise sd 0.03 of the phasor
+# range (0.085 rad). The U posture's arms are close: constant random gaits of sd 0.22 / 0.1 / 0.05 /
+# 0.02 end 94% / 72% / 22% / 0% of 2 s episodes by self-contact; with log_std_init -1.5 every training
+# episode ended within 2 strokes. Screened (experiments/runs/screening/gait-*, 1 seed, eval every 5k
+# strokes): lr 3e-4, 16 x 32 strokes, 10 epochs, from no stroke: 40k strokes, |v_x| < 4 mm/s, the
+# share of training episodes ended by contact rising from 8% to 65%; a linear policy (pi=[]), lr 1e-4:
+# 15k strokes, |v_x| < 1 mm/s; from the paper's gait (gait_center="paper", -67 mm/s): lr 3e-4 took
+# the return from -3.4e4 to -4.3e4 in 10k strokes, lr 3e-5 with 32 x 32 strokes and 5 epochs from
+# -3.0e4 to -4.2e4 in 25k (-60 mm/s at 0.56 mW). These are the lr 3e-5 settings.
 swimenv/Jellyfish-v0:gait: &gait
   <<: *torque
   env_kwargs: {action_mode: gait, episode_seconds: 6.0}
   n_envs: 32
-  n_steps: 16
-  batch_size: 128
-  n_epochs: 10
+  n_steps: 32
+  batch_size: 256
+  n_epochs: 5
+  learning_rate: !!float 3e-5
   gamma: 0.9
   gae_lambda: 0.95
   eval_freq: 5000
   save_freq: 5000
-  policy_kwargs: "dict(log_std_init=-4.0, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  policy_kwargs: "dict(log_std_init=-3.5, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
 swimenv/Leech-v0:
   <<: *torque

@@ -102,7 +102,7 @@ SPECS = {s.name: s for s in (
     AgentSpec("residual", "ppo-residual", "residual"),
     # issue 12: the per-stroke gait interface (PPO, and CMA-ES on one constant gait action), an
     # off-policy agent with pink noise on joint torques, PPO bootstrapped by behaviour cloning
-    AgentSpec("gait", "ppo-gait", "gait", budget="gait_timesteps"),
+    AgentSpec("gait", "ppo-gait", "gait", budget="gait_timesteps", seeds=(0,)),  # screened: learns nothing
     # its actions relative to the paper's gait (gait_center="paper"): the initial policy is the
     # bilinear model's optimum, -70 mm/s on the nonlinear body, not that body's optimum
     AgentSpec("gait-paper", "ppo-gait (from paper)", "gait", budget="gait_timesteps", dynamics=("nonlinear",),
@@ -154,8 +154,8 @@ class Config:
     """hyperparameter YAML (default baselines/<algo>.yml)"""
     agents: tuple[str, ...] = AGENTS + NEW_AGENTS
     """agents of the Jellyfish / power cells (names of SPECS)"""
-    gait_timesteps: int = 100_000
-    """decisions (strokes) per training of the gait-interface PPO agent"""
+    gait_timesteps: int = 30_000
+    """decisions (strokes) per training of the gait-interface PPO agents (~5 min each)"""
     cmaes_generations: int = 600
     """generations of 32 episodes of 2 s per CMA-ES gait search from no stroke"""
     cmaes_paper_generations: int = 100
