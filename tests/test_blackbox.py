@@ -57,3 +57,22 @@ def test_search_writes_records_and_resumes(tmp_path):
     with pytest.raises(ValueError, match="unreadable"):
         cmaes_gait_search("swimenv/Jellyfish-v0", env_kwargs=KW, generations=3, popsize=4, out=tmp_path,
                           eval_episodes=1, log=lines.append)
+
+
+def test_search_starts_at_x0_and_refuses_a_bad_one(tmp_path):
+    """``x0`` is the initial mean: after one generation of sigma 1e-3 the mean stays within a few
+    sigma of it (CMA-ES moves the mean by at most ~sigma per generation), far from the zero action."""
+    import pickle
+
+
+    env = gym.make("swimenv/Jellyfish-v0", action_mode="gait", **KW)
+    dim = env.unwrapped.core.l
+    x0 = np.full(dim, 0.3)
+    cmaes_gait_search("swimenv/Jellyfish-v0", env_kwargs=KW, generations=1, popsize=4, sigma0=1e-3, seed=0,
+                      out=tmp_path / "s", eval_episodes=1, log=lambda m: None, x0=x0)
+    with open(tmp_path / "s" / "es.pkl", "rb") as f:
+        es = pickle.load(f)["es"]
+    assert np.max(np.abs(es.mean - x0)) < 5e-3
+    with pytest.raises(ValueError, match="x0"):
+        cmaes_gait_search("swimenv/Jellyfish-v0", env_kwargs=KW, generations=1, popsize=4, x0=np.zeros(3),
+                          log=lambda m: None)

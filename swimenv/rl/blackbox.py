@@ -118,7 +118,7 @@ def _same_env(a: dict | None, b: dict) -> bool:
 
 def cmaes_gait_search(env_id: str, *, env_kwargs: dict | None = None, generations: int = 300, popsize: int = 16,
                       sigma0: float = 0.3, seed: int = 0, out: str | os.PathLike | None = None,
-                      eval_episodes: int = 4, log=print) -> GaitSearchResult:
+                      eval_episodes: int = 4, log=print, x0=None) -> GaitSearchResult:
     """CMA-ES over a constant gait action (module docstring); resumable through ``out``.
 
     :param env_id: a swimenv id; the env is made with ``action_mode="gait"``.
@@ -129,6 +129,8 @@ def cmaes_gait_search(env_id: str, *, env_kwargs: dict | None = None, generation
     :param seed: CMA-ES's seed; episode seeds are ``seed`` during the search.
     :param out: folder for ``es.pkl``, ``history.csv`` and ``result.json`` (None: nothing saved).
     :param eval_episodes: episodes of the final measurement.
+    :param x0: the initial mean (an action; default the zero action), e.g. an earlier search's best
+        action to refine it on longer episodes.
     """
     import cma
     import gymnasium as gym
@@ -162,8 +164,11 @@ def cmaes_gait_search(env_id: str, *, env_kwargs: dict | None = None, generation
                 raise ValueError(f"{ck} belongs to another search ({saved.get('env_id')}, {saved.get('env_kwargs')}, "
                                  f"popsize {saved.get('popsize')}); use another out folder")
             log(f"resumed at generation {state['generation']} from {ck}")
+    start = np.zeros(dim) if x0 is None else np.asarray(x0, dtype=float).ravel()
+    if start.shape != (dim,) or not np.all(np.abs(start) <= 1.0):
+        raise ValueError(f"x0 must be an action of {dim} entries in [-1, 1], got shape {start.shape}")
     if es is None:
-        es = cma.CMAEvolutionStrategy(np.zeros(dim), float(sigma0),
+        es = cma.CMAEvolutionStrategy(start, float(sigma0),
                                       {"popsize": int(popsize), "seed": int(seed) + 1, "bounds": [-1, 1], "verbose": -9})
     t_start = time.time()
     t_line = 0.0
