@@ -106,7 +106,7 @@ SPECS = {s.name: s for s in (
     # its actions relative to the paper's gait (gait_center="paper"): the initial policy is the
     # bilinear model's optimum, -70 mm/s on the nonlinear body, not that body's optimum
     AgentSpec("gait-paper", "ppo-gait (from paper)", "gait", budget="gait_timesteps", dynamics=("nonlinear",),
-              env=(("gait_center", "paper"),)),
+              env=(("gait_center", "paper"),), seeds=(0,)),  # screened: degrades the paper's gait
     # the searches of experiments/gait_interface.py (the same folders): from no stroke on 2 s episodes
     # (the env's default), and from the paper's gait on 6 s episodes (why 6 s: that script)
     AgentSpec("gait-cmaes", "cmaes-gait", "gait", algo="cmaes", kind="cmaes", budget="cmaes_generations",

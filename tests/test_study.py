@@ -62,23 +62,23 @@ def test_table_marks_seeds_off_the_target_speed_and_counts_those_near_the_optimu
     target speed), on target at 1.2x (does not: above 1.1x). The row shows 2/3 seeds at the target
     speed and 1/3 reaching the optimum."""
     runs, out = tmp_path / "runs", tmp_path / "out"
-    cfg = study.Config(runs=str(runs), out=str(out), agents=("gait-paper",)).finalize()
+    cfg = study.Config(runs=str(runs), out=str(out), agents=("torque-bc",)).finalize()
     base = runs / "Jellyfish-v0" / "power" / "nonlinear"
     ev = {"target_speed": -0.1, "rk4_step": 1e-3, "self_contact_rate": 0.0, "success_rate": 1.0}
     for p in study.EXPERTS:
         _write(base / f"{p}.json", {**ev, "policy": p, "mean_cost": 1e-3, "v_x": -0.1})
     for s, (v, c) in enumerate([(-0.1, 1.05e-3), (-0.09, 1.0e-3), (-0.1, 1.2e-3)]):
-        d = base / "gait-paper" / f"seed{s}"
+        d = base / "torque-bc" / f"seed{s}"
         _write(d / "evaluation.json", {**ev, "mean_cost": c, "v_x": v})
         _write(d / "result.json", {"num_timesteps": 1000, "total_seconds": 60.0})
-    cells = [study.Cell(study.JELLY, "power", "nonlinear", "gait-paper")]
+    cells = [study.Cell(study.JELLY, "power", "nonlinear", "torque-bc")]
     rows = study.collect(cfg, cells)
-    row = next(r for r in rows if r["agent"] == "ppo-gait (from paper)")
+    row = next(r for r in rows if r["agent"] == "bc+ppo-torque")
     assert row["at_target"] == pytest.approx(2 / 3)
     assert row["reach_optimum"] == 1
-    assert row["budget"] == "1,000 strokes"
+    assert row["budget"] == "1,000 steps"
     study.write_tables(cfg, rows)
     md = (out / "rl_vs_expert.md").read_text()
-    line = next(x for x in md.splitlines() if "| ppo-gait (from paper) |" in x)
+    line = next(x for x in md.splitlines() if "| bc+ppo-torque |" in x)
     cols = [c.strip() for c in line.split("|")]
     assert "2/3" in cols and "1/3" in cols
