@@ -38,11 +38,13 @@ class Config:
     """cells as env_id:cost:dynamics"""
     sigma0: float = 0.2
     eval_episodes: int = 4
-    searches: tuple[str, ...] = ("2:600:32:0", "6:300:24:0", "6:100:24:0,1,2:paper:0.05")
+    searches: tuple[str, ...] = ("2:600:32:0", "2:300:32:1,2", "6:60:24:0,1,2:refine:0.01", "6:300:24:0",
+                                 "6:100:24:0:paper:0.05")
     """searches as episode_seconds:generations:popsize:seeds[:paper[:sigma0]] (seeds comma-separated;
     ``paper``: actions relative to the paper's gait, gait_center="paper", so the search starts there
     instead of at no stroke; sigma0 then defaults to 0.05: with 0.2 (0.57 rad per phasor component)
-    no candidate of the first 13 generations swam faster than 6 mm/s). A 2 s episode's return (the
+    no candidate of the first 13 generations swam faster than 6 mm/s; ``refine``: start at the 2 s
+    search's best action of the same seed, a two-stage search). A 2 s episode's return (the
     env's default length) weights the start-up's speed penalty ~15%, enough to rank a gait of 13% more
     power level with the optimum; 6 s episodes rank them apart"""
     runs: str = str(HERE / "runs" / "gait-cmaes")
@@ -65,6 +67,9 @@ def parse_args(argv=None) -> Config:
     a = p.parse_args(argv)
     return Config(**{f.name: (tuple(getattr(a, f.name)) if "tuple" in str(f.type) else getattr(a, f.name))
                      for f in fields(Config)})
+
+
+START_TEXT = {"zero": "no stroke", "paper": "paper gait", "refine": "2 s search's best"}
 
 
 def yardstick(env_id: str, cost: str, dynamics: str) -> dict:
@@ -101,9 +106,20 @@ def main(argv=None) -> int:
             eps, gens, pop = float(eps_s), int(gens), int(pop)
             center = rest[0] if rest else "zero"
             sigma0 = float(rest[1]) if len(rest) > 1 else (cfg.sigma0 if center == "zero" else 0.05)
+            refine = center == "refine"  # start at the 2 s search's best action (same seed)
+            if refine:
+                center = "zero"
             for seed in [int(x) for x in seeds.split(",")]:
                 # 2 s episodes (the env's default) in <dynamics>/, others in <dynamics>-<T>s/
                 sub = (dyn if eps == 2.0 else f"{dyn}-{eps:g}s") + ("" if center == "zero" else f"-{center}")
+                sub += "-refined" if refine else ""
+                x0 = None
+                if refine:
+                    src = Path(cfg.runs) / env_id.split("/")[-1] / cost / dyn / f"seed{seed}" / "result.json"
+                    if not src.exists():
+                        print(f"[{cell} seed {seed}] refine: no 2 s search at {src} yet; skipped", flush=True)
+                        continue
+                    x0 = json.loads(src.read_text())["best_action"]
                 d = Path(cfg.runs) / env_id.split("/")[-1] / cost / sub / f"seed{seed}"
                 kw = {"cost": cost, "dynamics": dyn} if eps == 2.0 else {"cost": cost, "dynamics": dyn, "episode_seconds": eps}
                 if center != "zero":
@@ -117,10 +133,10 @@ def main(argv=None) -> int:
                     print(f"[{cell} seed {seed}, {eps:g} s episodes] CMA-ES, {gens} generations of {pop}", flush=True)
                     res = asdict(cmaes_gait_search(env_id, env_kwargs=kw,
                                                    generations=gens, popsize=pop, sigma0=sigma0,
-                                                   seed=seed, out=d, eval_episodes=cfg.eval_episodes,
+                                                   seed=seed, out=d, eval_episodes=cfg.eval_episodes, x0=x0,
                                                    log=lambda s, c=cell: print(f"[{c}] {s}", flush=True)))
                 on_target = abs(res["v_x"] - ref["target_speed"]) <= 0.05 * abs(ref["target_speed"])
-                rows.append({"cell": cell, "seed": seed, "episode_seconds": eps, "start": center, "popsize": res["evaluations"] // max(1, res["generations"]),
+                rows.append({"cell": cell, "seed": seed, "episode_seconds": eps, "start": "refine" if refine else center, "popsize": res["evaluations"] // max(1, res["generations"]),
                              "generations": res["generations"], "episodes": res["evaluations"],
                              "minutes": res["seconds"] / 60, "v_x": res["v_x"], "on_target": on_target,
                              "mean_cost": res["mean_cost"], "cost_vs_optimum": res["mean_cost"] / ref["optimum_cost"],
@@ -132,7 +148,7 @@ def main(argv=None) -> int:
     lines = ["| cell | start | episode (s) | seed | generations x pop | episodes | min | v_x (mm/s) | ±5% | "
              "mean cost (mW) | / optimum | / paper c_ref | ω (rad/s) | optimum ω | peak phasor (rad) |", "|" + "---|" * 15]
     for r in rows:
-        lines.append(f"| {r['cell']} | {'no stroke' if r['start'] == 'zero' else 'paper gait'} | {r['episode_seconds']:g} | "
+        lines.append(f"| {r['cell']} | {START_TEXT[r['start']]} | {r['episode_seconds']:g} | "
                      f"{r['seed']} | {r['generations']} x {r['popsize']} | "
                      f"{r['episodes']:,} | {r['minutes']:.0f} | "
                      f"{1e3 * r['v_x']:.1f} | {'yes' if r['on_target'] else 'NO'} | {1e3 * r['mean_cost']:.3f} | "
