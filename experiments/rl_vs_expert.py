@@ -94,6 +94,10 @@ class AgentSpec:
     """CMA-ES's population and initial step size (``cmaes`` only)"""
     seeds: tuple[int, ...] | None = None
     """its seeds (None: the Config's)"""
+    seeds_bilinear: tuple[int, ...] | None = None
+    """its seeds on the bilinear body (None: ``seeds``)"""
+    x0_from: str = ""
+    """``cmaes``: start at the best action of this agent's search of the same seed (a two-stage search)"""
 
 
 SPECS = {s.name: s for s in (
@@ -110,14 +114,19 @@ SPECS = {s.name: s for s in (
     # the searches of experiments/gait_interface.py (the same folders): from no stroke on 2 s episodes
     # (the env's default), and from the paper's gait on 6 s episodes (why 6 s: that script)
     AgentSpec("gait-cmaes", "cmaes-gait", "gait", algo="cmaes", kind="cmaes", budget="cmaes_generations",
-              popsize=32, sigma0=0.2, seeds=(0,)),  # 20-29 min per search: one seed
+              popsize=32, sigma0=0.2, seeds_bilinear=(0,)),  # 20-29 min per search; no yardstick on bilinear
+    # stage 2 of a two-stage search: the 2 s search's best action refined on 6 s episodes
+    AgentSpec("gait-cmaes-refined", "cmaes-gait (2 s, then 6 s)", "gait", algo="cmaes", kind="cmaes",
+              budget="cmaes_refine_generations", dynamics=("nonlinear",), popsize=24, sigma0=0.01,
+              env=(("episode_seconds", 6.0),), x0_from="gait-cmaes"),
     AgentSpec("gait-cmaes-paper", "cmaes-gait (from paper)", "gait", algo="cmaes", kind="cmaes",
               budget="cmaes_paper_generations", dynamics=("nonlinear",), popsize=24, sigma0=0.05,
               env=(("episode_seconds", 6.0), ("gait_center", "paper"))),
     AgentSpec("torque-sac-pink", "sac-pink-torque", "torque", algo="sac", noise="pink", budget="offpolicy_timesteps"),
     AgentSpec("torque-bc", "bc+ppo-torque", "torque", demos=True, budget="bc_timesteps", dynamics=("nonlinear",)),
 )}
-NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "gait-cmaes-paper", "torque-sac-pink", "torque-bc")
+NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "gait-cmaes-refined", "gait-cmaes-paper", "torque-sac-pink",
+              "torque-bc")
 LABEL_TO_AGENT = {s.label: s.name for s in SPECS.values()}
 
 
@@ -156,8 +165,10 @@ class Config:
     """agents of the Jellyfish / power cells (names of SPECS)"""
     gait_timesteps: int = 30_000
     """decisions (strokes) per training of the gait-interface PPO agents (~5 min each)"""
-    cmaes_generations: int = 600
-    """generations of 32 episodes of 2 s per CMA-ES gait search from no stroke"""
+    cmaes_generations: int = 300
+    """generations of 32 episodes of 2 s per CMA-ES gait search from no stroke (seed 0 got 600 earlier)"""
+    cmaes_refine_generations: int = 60
+    """generations of 24 episodes of 6 s refining it (sigma0 0.01)"""
     cmaes_paper_generations: int = 100
     """generations of 24 episodes of 6 s per CMA-ES search from the paper's gait (gait_center="paper")"""
     offpolicy_timesteps: int = 300_000
@@ -229,8 +240,8 @@ class Cell:
         if self.spec is not None and self.spec.kind == "cmaes":  # shared with experiments/gait_interface.py
             kw = dict(self.spec.env)
             eps, center = float(kw.get("episode_seconds", 2.0)), kw.get("gait_center", "zero")
-            d = (runs / "gait-cmaes" / env / self.cost
-                 / ((self.dynamics if eps == 2.0 else f"{self.dynamics}-{eps:g}s") + ("" if center == "zero" else f"-{center}")))
+            sub = (self.dynamics if eps == 2.0 else f"{self.dynamics}-{eps:g}s") + ("" if center == "zero" else f"-{center}")
+            d = runs / "gait-cmaes" / env / self.cost / (sub + ("-refined" if self.spec.x0_from else ""))
         else:
             d = runs / env / self.cost / self.dynamics / self.agent
         return d / f"seed{seed}" if seed is not None else d
@@ -258,9 +269,9 @@ def budget(cfg: Config, cell: Cell) -> int:
 def seeds_of(cfg: Config, cell: Cell) -> tuple[int, ...]:
     """The seeds of a cell: the Config's, or those of its agent's spec among them."""
     sp = cell.spec
-    if sp is None or sp.seeds is None:
-        return tuple(cfg.seeds)
-    return tuple(s for s in sp.seeds if s in cfg.seeds)
+    own = None if sp is None else (sp.seeds_bilinear if cell.dynamics == "bilinear" and sp.seeds_bilinear is not None
+                                   else sp.seeds)
+    return tuple(cfg.seeds) if own is None else tuple(s for s in own if s in cfg.seeds)
 
 
 def demos_dir(cfg: Config, cell: Cell) -> Path:
@@ -383,8 +394,9 @@ def run_job(job: dict) -> None:
     if kind == "cmaes":  # a black-box gait search (resumable through its es.pkl), then its evaluation
         from swimenv.rl.blackbox import cmaes_gait_search
 
+        x0 = json.loads(Path(job["x0_from"]).read_text())["best_action"] if job.get("x0_from") else None
         res = cmaes_gait_search(job["env_id"], env_kwargs=job["env_kwargs"], generations=job["timesteps"],
-                                popsize=job["popsize"], sigma0=job["sigma0"], seed=job["seed"], out=d,
+                                popsize=job["popsize"], sigma0=job["sigma0"], seed=job["seed"], out=d, x0=x0,
                                 eval_episodes=job["eval_episodes_curve"],
                                 log=lambda m: print(f"{PROGRESS} {m.split()[1].split('/')[0]} {job['timesteps']}"
                                                     if m.startswith("generation") else f"{_label(job)} {m}", flush=True))
@@ -480,7 +492,8 @@ def train_job(cfg: Config, cell: Cell, seed: int) -> dict:
     if spec.kind == "cmaes":
         # the same kwargs as experiments/gait_interface.py's 6 s searches (they share the folders)
         job.update(env_kwargs={"cost": cell.cost, "dynamics": cell.dynamics, **dict(spec.env)}, popsize=spec.popsize,
-                   sigma0=spec.sigma0)
+                   sigma0=spec.sigma0, x0_from=str(Cell(cell.env_id, cell.cost, cell.dynamics, spec.x0_from).dir(
+                       Path(cfg.runs), seed) / "result.json") if spec.x0_from else "")
     return job
 
 
@@ -737,7 +750,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
     out, runs = Path(cfg.out), Path(cfg.runs)
     groups = expert_groups(cells)
     colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3",
-              "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "gait-cmaes-paper": "C5", "torque-sac-pink": "C6", "torque-bc": "C8"}
+              "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "gait-cmaes-paper": "C5", "gait-cmaes-refined": "C3", "torque-sac-pink": "C6", "torque-bc": "C8"}
     # learning curves: eval v_x, mean cost (display units) and episode reward vs env steps
     unit = {"power": (1e3, "mW"), "bending_rate": (1.0, "rad²/s²"), "torque_rate": (1e12, "(µN·m)²/s²")}
     fig, axes = plt.subplots(3, len(groups), figsize=(4.2 * len(groups), 9), squeeze=False)
@@ -861,10 +874,14 @@ def main(argv=None) -> int:
         for g in expert_groups(s1 + stage2("servo")):
             if not expert_done(cfg, g):
                 sched.submit(expert_job(cfg, g))
+        deferred = []  # two-stage searches wait for their first stage
         for c in s1:
             for s in seeds_of(cfg, c):
                 if (job := job_for(cfg, c, s)) is not None:
-                    sched.submit(job)
+                    if c.spec.x0_from and not trained(cfg, Cell(*c.group, c.spec.x0_from), s):
+                        deferred.append((c, s))
+                    else:
+                        sched.submit(job)
         # stage 2 needs the best agent of the Jellyfish/power/nonlinear cells
         best = choose_best(cfg)
         while best is None:
@@ -885,6 +902,13 @@ def main(argv=None) -> int:
                 if (d / "result.json").exists() and not evaluation_current(d / "evaluation.json"):
                     sched.submit(evaluate_job(cfg, c, s))
         sched.wait()
+        if deferred:
+            for c, s in deferred:
+                if trained(cfg, Cell(*c.group, c.spec.x0_from), s):
+                    sched.submit(job_for(cfg, c, s))
+                else:
+                    print(f"[{c.agent} seed {s}] its first stage ({c.spec.x0_from}) did not finish: skipped", flush=True)
+            sched.wait()
         sched.shutdown()
         if sched.failed:
             print(f"{len(sched.failed)} job(s) failed; rerun to retry them", flush=True)

@@ -30,6 +30,11 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     assert {a for d, a in names if d == "nonlinear"} == set(cfg.agents)
     assert ("bilinear", "gait-cmaes-paper") not in names and ("bilinear", "torque-bc") not in names
     assert ("bilinear", "gait-cmaes") in names
+    assert study.seeds_of(cfg, study.Cell(study.JELLY, "power", "bilinear", "gait-cmaes")) == (0,)
+    ref = study.Cell(study.JELLY, "power", "nonlinear", "gait-cmaes-refined")
+    rj = study.train_job(cfg, ref, 1)
+    assert ref.dir(tmp_path, 1).parent.name == "nonlinear-6s-refined"
+    assert rj["x0_from"] == str(tmp_path / "gait-cmaes" / "Jellyfish-v0" / "power" / "nonlinear" / "seed1" / "result.json")
     cm = study.Cell(study.JELLY, "power", "nonlinear", "gait-cmaes")
     assert cm.dir(tmp_path, 1) == tmp_path / "gait-cmaes" / "Jellyfish-v0" / "power" / "nonlinear" / "seed1"
     assert study.budget(cfg, cm) == cfg.cmaes_generations
