@@ -122,10 +122,11 @@ SPECS = {s.name: s for s in (
     AgentSpec("gait-cmaes-paper", "cmaes-gait (from paper)", "gait", algo="cmaes", kind="cmaes",
               budget="cmaes_paper_generations", dynamics=("nonlinear",), popsize=24, sigma0=0.05,
               env=(("episode_seconds", 6.0), ("gait_center", "paper"))),
-    AgentSpec("torque-sac-pink", "sac-pink-torque", "torque", algo="sac", noise="pink", budget="offpolicy_timesteps"),
+    # the best of SAC / TD3 / TQC with pink noise in a 150k-step screening (experiments/runs/screening)
+    AgentSpec("torque-td3-pink", "td3-pink-torque", "torque", algo="td3", noise="pink", budget="offpolicy_timesteps"),
     AgentSpec("torque-bc", "bc+ppo-torque", "torque", demos=True, budget="bc_timesteps", dynamics=("nonlinear",)),
 )}
-NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "gait-cmaes-refined", "gait-cmaes-paper", "torque-sac-pink",
+NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "gait-cmaes-refined", "gait-cmaes-paper", "torque-td3-pink",
               "torque-bc")
 LABEL_TO_AGENT = {s.label: s.name for s in SPECS.values()}
 
@@ -171,7 +172,7 @@ class Config:
     """generations of 24 episodes of 6 s refining it (sigma0 0.01)"""
     cmaes_paper_generations: int = 100
     """generations of 24 episodes of 6 s per CMA-ES search from the paper's gait (gait_center="paper")"""
-    offpolicy_timesteps: int = 300_000
+    offpolicy_timesteps: int = 150_000
     """env steps per training of the off-policy torque agent"""
     bc_timesteps: int = 300_000
     """env steps of PPO fine-tuning after behaviour cloning"""
@@ -750,7 +751,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
     out, runs = Path(cfg.out), Path(cfg.runs)
     groups = expert_groups(cells)
     colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3",
-              "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "gait-cmaes-paper": "C5", "gait-cmaes-refined": "C3", "torque-sac-pink": "C6", "torque-bc": "C8"}
+              "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "gait-cmaes-paper": "C5", "gait-cmaes-refined": "C3", "torque-td3-pink": "C6", "torque-bc": "C8"}
     # learning curves: eval v_x, mean cost (display units) and episode reward vs env steps
     unit = {"power": (1e3, "mW"), "bending_rate": (1.0, "rad²/s²"), "torque_rate": (1e12, "(µN·m)²/s²")}
     fig, axes = plt.subplots(3, len(groups), figsize=(4.2 * len(groups), 9), squeeze=False)

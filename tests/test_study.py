@@ -43,9 +43,9 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     pj = study.train_job(cfg, cmp, 0)
     assert pj["env_kwargs"]["gait_center"] == "paper" and pj["env_kwargs"]["episode_seconds"] == 6.0
     assert (pj["popsize"], pj["sigma0"]) == (24, 0.05)
-    sac = study.Cell(study.JELLY, "power", "nonlinear", "torque-sac-pink")
-    job = study.train_job(cfg, sac, 0)
-    assert (job["algo"], job["noise"], job["mode"], job["n_envs"], job["config"]) == ("sac", "pink", "torque", 0, "")
+    off = study.Cell(study.JELLY, "power", "nonlinear", "torque-td3-pink")
+    job = study.train_job(cfg, off, 0)
+    assert (job["algo"], job["noise"], job["mode"], job["n_envs"], job["config"]) == ("td3", "pink", "torque", 0, "")
     assert job["timesteps"] == cfg.offpolicy_timesteps
     gait = study.train_job(cfg, study.Cell(study.JELLY, "power", "nonlinear", "gait-paper"), 0)
     assert gait["env_kwargs"] == {"gait_center": "paper"} and gait["eval_freq"] == cfg.eval_freq // 10
