@@ -7,10 +7,15 @@ Single file, CleanRL style: one :class:`Config`, every setting a command-line fl
     python experiments/rl_vs_expert.py               # the full run (resumable; see below)
     python experiments/rl_vs_expert.py --report-only # tables and plots from what is finished
 
-Cells (each over ``seeds``, against the expert and the speed-matched expert):
+Cells (each over ``seeds``, against the expert, the speed-matched expert and the expert-optimal):
 
-* ``swimenv/Jellyfish-v0``, cost ``power``: the three PPO agents (``torque``, ``servo``,
-  ``residual``) on ``bilinear`` and ``nonlinear`` dynamics;
+* ``swimenv/Jellyfish-v0``, cost ``power``: the agents of ``agents`` (:data:`SPECS`) on
+  ``bilinear`` and ``nonlinear`` dynamics: the three PPO agents (``torque``, ``servo``,
+  ``residual``) and issue 12's: PPO on the per-stroke gait interface (from no stroke, and from
+  the paper's gait), CMA-ES on it (from no stroke on 2 s episodes; that search refined on 6 s
+  episodes; from the paper's gait), TD3 with pink noise on joint torques, and PPO fine-tuning a
+  behaviour clone of the expert-optimal (nonlinear only). Each has its own budget field and may
+  have its own seeds; a quick run keeps the three PPO agents;
 * ``bending_rate`` and ``torque_rate`` on Jellyfish, and ``power`` on ``swimenv/Leech-v0``: the best
   agent of the Jellyfish / power / nonlinear cell (highest success rate, then lowest mean cost;
   ``--best-agent`` fixes it instead), nonlinear dynamics. Cells of another agent that an earlier
