@@ -211,3 +211,22 @@ def test_evaluate_loads_an_offpolicy_model(tmp_path, capsys):
     assert main(["evaluate", "--policy", str(out), "--episodes", "2", "--transient", "0.005", "--json"]) == 0
     ev = json.loads(capsys.readouterr().out)
     assert ev["episodes"] == 2 and ev["env_id"] == "swimenv/Jellyfish-v0" and np.isfinite(ev["mean_cost"])
+
+
+def test_ppo_gsde_trains_with_use_sde(tmp_path):
+    from stable_baselines3 import PPO
+
+    out = tmp_path / "ppo"
+    train(STAND_IN, algo="ppo", noise="gsde", timesteps=512, out=out, seed=1, eval_freq=0, log=lambda m: None)
+    assert json.loads((out / "run.json").read_text())["noise"] == "gsde"
+    assert PPO.load(out / "model.zip").use_sde
+
+
+def test_pink_sequence_length_is_the_episode_in_control_steps():
+    from swimenv.rl.noise import episode_steps
+    from swimenv.rl.records import make_venv
+    from swimenv.rl.train import _core_of_venv
+
+    venv = make_venv("swimenv/Jellyfish-v0", 2, 0, {"episode_seconds": 0.05})
+    assert episode_steps(venv, _core_of_venv(venv)) == 50  # 0.05 s / 1 ms
+    assert episode_steps(make_venv(STAND_IN, 2, 0)) == 200  # Pendulum-v1's TimeLimit
