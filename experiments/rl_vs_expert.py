@@ -125,8 +125,8 @@ SPECS = {s.name: s for s in (
               budget="cmaes_refine_generations", dynamics=("nonlinear",), popsize=24, sigma0=0.01,
               env=(("episode_seconds", 6.0),), x0_from="gait-cmaes"),
     AgentSpec("gait-cmaes-paper", "cmaes-gait (from paper)", "gait", algo="cmaes", kind="cmaes",
-              budget="cmaes_paper_generations", dynamics=("nonlinear",), popsize=24, sigma0=0.05,
-              env=(("episode_seconds", 6.0), ("gait_center", "paper"))),
+              budget="cmaes_paper_generations", dynamics=("nonlinear",), popsize=24, sigma0=0.05, seeds=(0,),
+              env=(("episode_seconds", 6.0), ("gait_center", "paper"))),  # 27 min: stays at 1.76x (one seed)
     # the best of SAC / TD3 / TQC with pink noise in a 150k-step screening (experiments/runs/screening)
     AgentSpec("torque-td3-pink", "td3-pink-torque", "torque", algo="td3", noise="pink", budget="offpolicy_timesteps"),
     AgentSpec("torque-bc", "bc+ppo-torque", "torque", demos=True, budget="bc_timesteps", dynamics=("nonlinear",)),
