@@ -68,9 +68,11 @@ __all__ = [
 ]
 
 DEFAULT_LOG_STD = -5.0  # log of the action noise sd after cloning (fraction of each joint's torque range)
-# clone_into's settings for train(init_from_demos=...): 4 DAgger rounds of 16 bodies lift the cloned policy
-# from lasting ~28% of a 2 s episode (plain BC on 8 demos) to 100% (README, "Expert-bootstrapped RL")
-BC_DEFAULTS: dict[str, Any] = {"epochs": 20, "value_epochs": 30, "dagger_iterations": 4, "dagger_episodes": 16,
+# clone_into's settings for train(init_from_demos=...), measured on 32 expert-optimal demos of the nonlinear
+# Jellyfish (README, "Expert-bootstrapped RL"): plain BC reproduces the held-out actions to an MSE of 1e-6
+# (0.01% of their variance) yet every body touches itself within ~0.1 s (8 demos); after 4 DAgger rounds
+# of 16 bodies 2 of 8 evaluation episodes still touch, after 8 none, at the expert's speed and cost.
+BC_DEFAULTS: dict[str, Any] = {"epochs": 20, "value_epochs": 30, "dagger_iterations": 8, "dagger_episodes": 16,
                                "dagger_epochs": 10}
 # env settings that define the observation, the action and the reward: a dataset must agree on them
 MATCH_FIELDS = ("action_mode", "cost", "dynamics", "target_speed", "n_links", "control_dt", "w_cost", "w_speed",
