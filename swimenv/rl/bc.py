@@ -12,7 +12,11 @@ training env's; :func:`clone_into` initialises a fresh PPO model from it:
    move these statistics only by their share of the count.
 2. **Actor.** The Gaussian policy's mean is fitted to the expert's actions by minibatch MSE
    (Adam, linearly decaying step), on the normalised observations; whole episodes are held out
-   to measure it.
+   to measure it. Then ``dagger_iterations`` DAgger rounds: bodies of the demos' env act with the
+   expert's action with probability ``dagger_beta`` ** round and the policy's mean otherwise, every
+   visited state is labelled with the expert's action, and the actor is refitted on the aggregate.
+   Plain BC does not hold this open-loop unstable body (the feedback gains are not identified by
+   states on the expert's orbit); the rounds put the states the clone drifts into in the data.
 3. **Critic.** The value net is pre-fitted to the normalised discounted returns-to-go,
    G_t = sum_k gamma^k r_{t+k} / sqrt(ret_rms.var + eps), with the tail of a truncated episode
    bootstrapped as the stationary orbit's gamma^(T-t) rbar / (1 - gamma) (rbar: the mean
