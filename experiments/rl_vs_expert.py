@@ -101,6 +101,8 @@ class AgentSpec:
     """its seeds (None: the Config's)"""
     seeds_bilinear: tuple[int, ...] | None = None
     """its seeds on the bilinear body (None: ``seeds``)"""
+    hyper: tuple = ()
+    """hyperparameter overrides as (name, value) pairs (``swimenv train --hyper``)"""
     x0_from: str = ""
     """``cmaes``: start at the best action of this agent's search of the same seed (a two-stage search)"""
 
@@ -129,7 +131,9 @@ SPECS = {s.name: s for s in (
               env=(("episode_seconds", 6.0), ("gait_center", "paper"))),  # 27 min: stays at 1.76x (one seed)
     # the best of SAC / TD3 / TQC with pink noise in a 150k-step screening (experiments/runs/screening)
     AgentSpec("torque-td3-pink", "td3-pink-torque", "torque", algo="td3", noise="pink", budget="offpolicy_timesteps"),
-    AgentSpec("torque-bc", "bc+ppo-torque", "torque", demos=True, budget="bc_timesteps", dynamics=("nonlinear",)),
+    # the entry's learning rate undoes the clone (action sd 0.007) within 16k steps: 5e-6 and a KL stop
+    AgentSpec("torque-bc", "bc+ppo-torque", "torque", demos=True, budget="bc_timesteps", dynamics=("nonlinear",),
+              hyper=(("learning_rate", 5e-6), ("target_kl", 0.02))),
 )}
 NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "gait-cmaes-refined", "gait-cmaes-paper", "torque-td3-pink",
               "torque-bc")
@@ -427,7 +431,8 @@ def run_job(job: dict) -> None:
                     timesteps=job["timesteps"], seed=job["seed"], out=d, resume=True,
                     n_envs=job["n_envs"] or None, config=job["config"] or None, eval_freq=job["eval_freq"],
                     save_freq=job["save_freq"], n_eval_episodes=job["eval_episodes_curve"], progress_bar=False,
-                    progress=progress, env_overrides=job.get("env_kwargs") or None, **extra)
+                    progress=progress, env_overrides=job.get("env_kwargs") or None,
+                    hyper_overrides=job.get("hyper") or None, **extra)
     except TrainingInterrupted as exc:  # Ctrl-C / SIGTERM: checkpointed at the end of the rollout
         print(f"{_label(job)} {exc}", flush=True)
         sys.exit(128 + exc.signum)
@@ -494,7 +499,7 @@ def train_job(cfg: Config, cell: Cell, seed: int) -> dict:
            "config": cfg.config if spec.algo == "ppo" else "", "eval_freq": max(1, cfg.eval_freq // every),
            "save_freq": max(1, cfg.save_freq // every), "eval_episodes_curve": cfg.eval_episodes_curve,
            "episodes": cfg.eval_episodes, "demos": str(demos_dir(cfg, cell)) if spec.demos else "",
-           "demos_episodes": cfg.demos_episodes, "env_kwargs": dict(spec.env)}
+           "demos_episodes": cfg.demos_episodes, "env_kwargs": dict(spec.env), "hyper": dict(spec.hyper)}
     if spec.kind == "cmaes":
         # the same kwargs as experiments/gait_interface.py's 6 s searches (they share the folders)
         job.update(env_kwargs={"cost": cell.cost, "dynamics": cell.dynamics, **dict(spec.env)}, popsize=spec.popsize,

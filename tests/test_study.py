@@ -52,7 +52,7 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     cmj = study.train_job(cfg, cm, 2)
     assert cmj["kind"] == "cmaes" and cmj["popsize"] == 32 and "episode_seconds" not in cmj["env_kwargs"]
     bc = study.train_job(cfg, study.Cell(study.JELLY, "power", "nonlinear", "torque-bc"), 0)
-    assert bc["demos"] == str(tmp_path / "demos")
+    assert bc["demos"] == str(tmp_path / "demos") and bc["hyper"]["learning_rate"] == 5e-6
     # a quick run keeps the three PPO agents of the 10-minute smoke test
     assert study.Config(quick=True).finalize().agents == study.AGENTS
 
