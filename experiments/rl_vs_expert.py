@@ -584,7 +584,8 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
                          "cost_ratio_optimal": _ratio(ev, experts["expert-optimal"], "mean_cost"),
                          "speed_ratio_optimal": _ratio(ev, experts["expert-optimal"], "v_x"),
                          "freq_ratio": _ratio(ev, experts["expert"], "gait_frequency"),
-                         "profile_similarity": profile_similarity(ev, experts["expert"]), "_evals": [ev]})
+                         "profile_similarity": profile_similarity(ev, experts["expert"]),
+                         "profile_similarity_optimal": profile_similarity(ev, experts["expert-optimal"]), "_evals": [ev]})
         for c in cells:
             if c.group != group:
                 continue
@@ -630,6 +631,7 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
             row["eval_rk4_step"] = max(e.get("rk4_step") or float("nan") for e in evs)
             row["freq_ratio"] = _ms([_ratio(e, experts["expert"], "gait_frequency") for e in evs])[0]
             row["profile_similarity"] = _ms([profile_similarity(e, experts["expert"]) for e in evs])[0]
+            row["profile_similarity_optimal"] = _ms([profile_similarity(e, experts["expert-optimal"]) for e in evs])[0]
             row["_evals"] = evs
             rows.append(row)
     return rows
@@ -665,7 +667,7 @@ CSV_COLS = ("env", "cost", "dynamics", "agent", "seeds", "timesteps", "budget", 
             "success_rate", "gait_frequency", "positive_power", "net_power", "diverged_rate", "self_contact_rate",
             "cost_ratio",
             "speed_ratio", "cost_ratio_matched", "speed_ratio_matched", "cost_ratio_optimal", "speed_ratio_optimal",
-            "freq_ratio", "profile_similarity",
+            "freq_ratio", "profile_similarity", "profile_similarity_optimal",
             "phase_lag_per_joint", "symmetry", "train_rk4_step", "eval_rk4_step")
 
 
@@ -709,21 +711,26 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
         for r in clean:
             w.writerow({k: ("" if r.get(k) is None else r[k]) for k in CSV_COLS})
     unit = {"power": ("mW", 1e3), "bending_rate": ("rad²/s²", 1.0), "torque_rate": ("(µN·m)²/s²", 1e12)}
-    lines = [f"# PPO vs the optimal gait ({'quick' if cfg.quick else 'full'} run)", "",
+    lines = [f"# RL vs the optimal gait ({'quick' if cfg.quick else 'full'} run)", "",
              f"Seeds {list(cfg.seeds)}; budget {cfg.timesteps:,} env steps per training for Jellyfish / power, "
              f"{cfg.stage2_timesteps or cfg.timesteps:,} for the other cells (`steps` gives what each got); "
              f"{cfg.eval_episodes} evaluation "
-             "episodes per policy; metrics after a 0.5 s start-up transient. Ratios are PPO / expert (the "
+             "episodes per policy; metrics after a 0.5 s start-up transient. Ratios are agent / expert (the "
              "paper's gait, tracked), PPO / speed-matched expert and PPO / expert-optimal (the least-cost periodic "
              "gait of that dynamics under the env's rules, tracked; `swimenv.gait.nonlinear`, '–' where the "
-             "optimiser finds none); sd over seeds for PPO, over episodes for "
-             "the experts. `sim` = cosine similarity of the complex joint-angle profile to the expert's; "
+             "optimiser finds none); sd over seeds for the agents, over episodes for "
+             "the experts. `±5%` = seeds (experts: the policy) within 5% of the target speed; a cost/optimal "
+             "marked ‡ is of a row whose seeds mostly miss it (not a cost at the target speed); `≤1.1× opt` = "
+             "seeds at the target speed within 10% of the expert-optimal's cost. `budget` = env steps (strokes "
+             "on the gait interface; CMA-ES: generations and episodes). "
+             "`sim` / `sim opt` = cosine similarity of the complex joint-angle profile to the expert's / the "
+             "expert-optimal's; "
              "`lag` = phase lag per joint (rad, a travelling wave has a steady lag); `sym` = mirror symmetry "
              "of the amplitude profile (1 = symmetric).", "",
              "| env | cost | dynamics | agent | budget | min | mean cost | v_x (mm/s) | ±5% | success | diverged | contact | "
              "CoT | cost/expert | v/expert | cost/matched | v/matched | cost/optimal | v/optimal | ≤1.1× opt | ω (rad/s) | "
-             "sim | lag | sym | P+ (mW) |",
-             "|" + "---|" * 25]
+             "sim | sim opt | lag | sym | P+ (mW) |",
+             "|" + "---|" * 26]
     for r in clean:
         u, s = unit.get(r["cost"], ("", 1.0))
         mc = f"{_fmt(r['mean_cost'] and r['mean_cost'] * s)} ± {_fmt(r['mean_cost_sd'] and r['mean_cost_sd'] * s, '.2g')} {u}"
@@ -739,6 +746,7 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
             f"{_fmt(r.get('speed_ratio_optimal'), '.2f')} | "
             f"{_reach_text(r)} | "
             f"{_fmt(r['gait_frequency'], '.1f')} | {_fmt(r['profile_similarity'], '.2f')} | "
+            f"{_fmt(r.get('profile_similarity_optimal'), '.2f')} | "
             f"{_fmt(r['phase_lag_per_joint'], '.2f')} | {_fmt(r['symmetry'], '.2f')} | "
             f"{_fmt(r['positive_power'] and 1e3 * r['positive_power'])} |")
     if any(_stale_mark(r) for r in clean):
