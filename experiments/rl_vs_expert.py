@@ -712,11 +712,12 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
             w.writerow({k: ("" if r.get(k) is None else r[k]) for k in CSV_COLS})
     unit = {"power": ("mW", 1e3), "bending_rate": ("rad²/s²", 1.0), "torque_rate": ("(µN·m)²/s²", 1e12)}
     lines = [f"# RL vs the optimal gait ({'quick' if cfg.quick else 'full'} run)", "",
-             f"Seeds {list(cfg.seeds)}; budget {cfg.timesteps:,} env steps per training for Jellyfish / power, "
-             f"{cfg.stage2_timesteps or cfg.timesteps:,} for the other cells (`steps` gives what each got); "
+             f"Seeds {list(cfg.seeds)} (an agent may have fewer: `seeds` in the CSV); PPO budget "
+             f"{cfg.timesteps:,} env steps per training for Jellyfish / power, "
+             f"{cfg.stage2_timesteps or cfg.timesteps:,} for the other cells (`budget` gives what each got); "
              f"{cfg.eval_episodes} evaluation "
              "episodes per policy; metrics after a 0.5 s start-up transient. Ratios are agent / expert (the "
-             "paper's gait, tracked), PPO / speed-matched expert and PPO / expert-optimal (the least-cost periodic "
+             "paper's gait, tracked), agent / speed-matched expert and agent / expert-optimal (the least-cost periodic "
              "gait of that dynamics under the env's rules, tracked; `swimenv.gait.nonlinear`, '–' where the "
              "optimiser finds none); sd over seeds for the agents, over episodes for "
              "the experts. `±5%` = seeds (experts: the policy) within 5% of the target speed; a cost/optimal "
