@@ -38,8 +38,7 @@ class Config:
     """cells as env_id:cost:dynamics"""
     sigma0: float = 0.2
     eval_episodes: int = 4
-    searches: tuple[str, ...] = ("2:600:32:0", "2:300:32:1,2", "6:60:24:0,1,2:refine:0.01", "6:300:24:0",
-                                 "6:100:24:0:paper:0.05")
+    searches: tuple[str, ...] = ("2:600:32:0", "2:300:32:1,2", "6:60:24:0,1,2:refine:0.01", "6:100:24:0:paper:0.05")
     """searches as episode_seconds:generations:popsize:seeds[:paper[:sigma0]] (seeds comma-separated;
     ``paper``: actions relative to the paper's gait, gait_center="paper", so the search starts there
     instead of at no stroke; sigma0 then defaults to 0.05: with 0.2 (0.57 rad per phasor component)
