@@ -67,7 +67,7 @@ swimenv/Jellyfish-v0:residual: &residual
 # the action a stroke's joint phasors and frequency. gamma 0.9 = a horizon of ~10 strokes (2-2.5 s,
 # the same 2 s as the other modes); 32 bodies x 16 strokes = 512 decisions per rollout. Episodes of
 # 6 s: a 2 s episode's return weights the start-up (the speed average's transient) so much that a
-# gait of 13% more power than the optimum returns as much (-1566 vs -1565, CMA-ES, see README);
+# gait of 13.5% more power than the optimum returns only 2.4% less (-1602 vs -1565, README);
 # at 6 s the optimum's return leads it by 25%. log_std_init -3.5: action noise sd 0.03 of the phasor
 # range (0.085 rad). The U posture's arms are close: constant random gaits of sd 0.22 / 0.1 / 0.05 /
 # 0.02 end 94% / 72% / 22% / 0% of 2 s episodes by self-contact; with log_std_init -1.5 every training
