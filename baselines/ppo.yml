@@ -65,7 +65,7 @@ swimenv/Jellyfish-v0:residual: &residual
 
 # The per-stroke gait interface (action_mode="gait", issue 12): one decision per stroke (~0.16-0.25 s),
 # the action a stroke's joint phasors and frequency. gamma 0.9 = a horizon of ~10 strokes (2-2.5 s,
-# the same 2 s as the other modes); 32 bodies x 16 strokes = 512 decisions per rollout. Episodes of
+# the same 2 s as the other modes); 32 bodies x 32 strokes = 1024 decisions per rollout. Episodes of
 # 6 s: a 2 s episode's return weights the start-up (the speed average's transient) so much that a
 # gait of 13.5% more power than the optimum returns only 2.4% less (-1602 vs -1565, README);
 # at 6 s the optimum's return leads it by 25%. log_std_init -3.5: action noise sd 0.03 of the phasor
