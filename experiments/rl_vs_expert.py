@@ -606,7 +606,11 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
                        "budget": f"{int(np.mean([r['generations'] for r in results]))} gen, {n:,} episodes"}
             else:
                 n = int(np.mean([r["num_timesteps"] for r in results]))
-                row = {"timesteps": n, "train_minutes": float(np.mean([r["total_seconds"] for r in results]) / 60),
+                # a behaviour-cloned agent's minutes include the cloning (run.json's bc.seconds)
+                bc = [((_load(c.dir(runs, s) / "run.json") or {}).get("bc") or {}).get("seconds", 0.0)
+                      for s in seeds_of(cfg, c) if (c.dir(runs, s) / "result.json").exists()]
+                row = {"timesteps": n,
+                       "train_minutes": float(np.mean([r["total_seconds"] for r in results]) + np.mean(bc or [0.0])) / 60,
                        "steps_per_second": float(np.mean([r["num_timesteps"] / r["total_seconds"] for r in results])),
                        "budget": f"{n:,} {'strokes' if spec.mode == 'gait' else 'steps'}"}
             row = {"env": env_id, "cost": cost, "dynamics": dyn, "agent": spec.label, "seeds": len(evs), **row}
