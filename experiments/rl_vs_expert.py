@@ -109,7 +109,9 @@ class AgentSpec:
 
 SPECS = {s.name: s for s in (
     AgentSpec("torque", "ppo-torque", "torque"),
-    AgentSpec("servo", "ppo-servo", "servo"),
+    # retrained on the corrected 0.25 ms servo step under the self-contact rule (issue 12); the agents of
+    # the 1 ms step are kept in runs/.../servo-1ms (their rows in the git history)
+    AgentSpec("servo", "ppo-servo", "servo", budget="servo_timesteps"),
     AgentSpec("residual", "ppo-residual", "residual"),
     # issue 12: the per-stroke gait interface (PPO, and CMA-ES on one constant gait action), an
     # off-policy agent with pink noise on joint torques, PPO bootstrapped by behaviour cloning
@@ -149,6 +151,8 @@ class Config:
     seeds: tuple[int, ...] = (0, 1, 2)
     timesteps: int = 2_000_000
     """env steps per training of the Jellyfish / power cells (the three agents)"""
+    servo_timesteps: int = 1_000_000
+    """env steps per training of the servo agents of Jellyfish / power (retrained on the 0.25 ms step)"""
     stage2_timesteps: int = 1_000_000
     """env steps per training of the bending_rate / torque_rate / Leech cells (0: ``timesteps``)"""
     eval_freq: int = 50_000

@@ -86,8 +86,8 @@ def test_config_cost_keyed_entry_is_looked_up_before_the_mode_entry(tmp_path):
 
 def test_experiment_budgets_per_cell():
     rx = _experiment()
-    cfg = rx.parse_args(["--timesteps", "2000", "--stage2-timesteps", "1000"])
-    assert [rx.budget(cfg, c) for c in rx.stage1()] == [2000] * 6
+    cfg = rx.parse_args(["--timesteps", "2000", "--stage2-timesteps", "1000", "--servo-timesteps", "1500"])
+    assert [rx.budget(cfg, c) for c in rx.stage1()] == [2000, 1500, 2000] * 2  # torque, servo, residual
     assert [rx.budget(cfg, c) for c in rx.stage2("servo")] == [1000] * 3
     assert rx.train_job(cfg, rx.stage2("servo")[0], 0)["timesteps"] == 1000
     same = rx.parse_args(["--timesteps", "2000", "--stage2-timesteps", "0"])  # 0: the stage-1 budget
@@ -123,7 +123,7 @@ def test_experiment_redoes_evaluations_from_another_integrator_step(tmp_path):
     assert rx.evaluation_current(p)  # torque mode (expert, residual): 1 ms
     p.write_text(json.dumps({"env_kwargs": {"cost": "power"}, "rk4_step": 1e-3, "unavailable": "no gait"}))
     assert rx.evaluation_current(p)  # a recorded "no such gait" (expert-optimal on eq. 3) is not retried
-    cfg = rx.parse_args(["--runs", str(tmp_path / "runs"), "--timesteps", "100"])
+    cfg = rx.parse_args(["--runs", str(tmp_path / "runs"), "--timesteps", "100", "--servo-timesteps", "100"])
     cell = rx.stage1()[1]
     d = cell.dir(tmp_path / "runs", 0)
     d.mkdir(parents=True)
