@@ -189,6 +189,10 @@ class Config:
     """env steps per training of the off-policy torque agent"""
     bc_timesteps: int = 300_000
     """env steps of PPO fine-tuning after behaviour cloning"""
+    stage2_agents: tuple[str, ...] = ("gait-cmaes",)
+    """agents also run on the bending_rate / torque_rate / Leech cells (beside the best PPO agent)"""
+    stage2_seeds: tuple[int, ...] = (0,)
+    """their seeds there"""
     demos_episodes: int = 32
     """expert-optimal episodes recorded for behaviour cloning"""
 
@@ -227,7 +231,7 @@ def parse_args(argv=None) -> Config:
         sys.exit(0)
     cfg = Config(**{f.name: (tuple(getattr(a, f.name)) if "tuple" in str(f.type) else getattr(a, f.name))
                     for f in fields(Config)})
-    bad = [x for x in cfg.agents if x not in SPECS]
+    bad = [x for x in cfg.agents + cfg.stage2_agents if x not in SPECS]
     if bad:
         p.error(f"--agents: unknown {', '.join(bad)} (known: {', '.join(SPECS)})")
     return cfg.finalize()
@@ -271,10 +275,18 @@ def stage2(best: str) -> list[Cell]:
             Cell(LEECH, "power", "nonlinear", best)]
 
 
+def stage2_extra(cfg: Config) -> list[Cell]:
+    """The other costs and the Leech for ``stage2_agents`` (the agent that reached the optimum without
+    the expert on Jellyfish power: CMA-ES on the gait interface), on ``stage2_seeds``."""
+    if cfg.quick:
+        return []
+    return [Cell(c.env_id, c.cost, c.dynamics, a) for a in cfg.stage2_agents for c in stage2(a)]
+
+
 def budget(cfg: Config, cell: Cell) -> int:
     """The budget of ``cell``: its agent's Config field (``timesteps`` for the PPO agents) on
     Jellyfish / power, else ``stage2_timesteps``; quick runs cap every budget."""
-    if cell.env_id == JELLY and cell.cost == "power":
+    if cell.env_id == JELLY and cell.cost == "power" or (cell.spec is not None and cell.spec.kind == "cmaes"):
         n = getattr(cfg, cell.spec.budget) if cell.spec is not None else cfg.timesteps
         return min(n, cfg.timesteps) if cfg.quick and cell.spec.kind == "train" else n
     return cfg.stage2_timesteps or cfg.timesteps
@@ -283,6 +295,8 @@ def budget(cfg: Config, cell: Cell) -> int:
 def seeds_of(cfg: Config, cell: Cell) -> tuple[int, ...]:
     """The seeds of a cell: the Config's, or those of its agent's spec among them."""
     sp = cell.spec
+    if sp is not None and not (cell.env_id == JELLY and cell.cost == "power") and cell.agent not in AGENTS:
+        return tuple(s for s in cfg.stage2_seeds if s in cfg.seeds)  # stage2_extra
     own = None if sp is None else (sp.seeds_bilinear if cell.dynamics == "bilinear" and sp.seeds_bilinear is not None
                                    else sp.seeds)
     return tuple(cfg.seeds) if own is None else tuple(s for s in own if s in cfg.seeds)
@@ -899,7 +913,7 @@ def main(argv=None) -> int:
 
         sched = RayScheduler(str(Path(__file__).resolve()), cwd=str(REPO), address=cfg.address or None,
                              num_cpus=cfg.parallel, label=_label, heartbeat=HEARTBEAT_SECONDS, progress_prefix=PROGRESS)
-        for g in expert_groups(s1 + stage2("servo")):
+        for g in expert_groups(s1 + stage2("servo")):  # (stage2_extra shares these groups)
             if not expert_done(cfg, g):
                 sched.submit(expert_job(cfg, g))
         deferred = []  # two-stage searches wait for their first stage
@@ -920,7 +934,7 @@ def main(argv=None) -> int:
             time.sleep(1.0)
             best = choose_best(cfg)
         print(f"best agent for the other costs / Leech: ppo-{best}", flush=True)
-        for c in stage2(best):
+        for c in stage2(best) + stage2_extra(cfg):
             for s in seeds_of(cfg, c):
                 if (job := job_for(cfg, c, s)) is not None:
                     sched.submit(job)
@@ -941,7 +955,7 @@ def main(argv=None) -> int:
         if sched.failed:
             print(f"{len(sched.failed)} job(s) failed; rerun to retry them", flush=True)
     best = choose_best(cfg) or "servo"
-    cells = s1 + stage2(best) + earlier_cells(cfg, best)
+    cells = s1 + stage2(best) + earlier_cells(cfg, best) + stage2_extra(cfg)
     rows = collect(cfg, cells)
     write_tables(cfg, rows)
     plot(cfg, cells, rows)

@@ -55,6 +55,14 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     assert bc["demos"] == str(tmp_path / "demos") and bc["hyper"]["learning_rate"] == 5e-6
     # a quick run keeps the three PPO agents of the 10-minute smoke test
     assert study.Config(quick=True).finalize().agents == study.AGENTS
+    assert study.stage2_extra(study.Config(quick=True).finalize()) == []
+    # CMA-ES also runs on the other costs and the Leech, one seed, its generations as the budget
+    extra = study.stage2_extra(cfg)
+    assert {(c.env_id, c.cost) for c in extra} == {(study.JELLY, "bending_rate"), (study.JELLY, "torque_rate"),
+                                                   (study.LEECH, "power")}
+    assert all(study.seeds_of(cfg, c) == (0,) and study.budget(cfg, c) == cfg.cmaes_generations for c in extra)
+    leech = next(c for c in extra if c.env_id == study.LEECH)
+    assert leech.dir(tmp_path, 0) == tmp_path / "gait-cmaes" / "Leech-v0" / "power" / "nonlinear" / "seed0"
 
 
 def _write(path: Path, data: dict) -> None:
