@@ -39,16 +39,6 @@ def _kv(d: dict) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- config
-def _experiment():
-    """experiments/rl_vs_expert.py as a module (it is a script, not part of the package)."""
-    sys.path.insert(0, str(REPO / "experiments"))
-    try:
-        import rl_vs_expert
-    finally:
-        sys.path.pop(0)
-    return rl_vs_expert
-
-
 def test_config_entries_follow_rl_zoo_format():
     hp = load_hyperparams(ENV, "torque")
     assert hp.key == f"{ENV}:torque"
@@ -84,8 +74,8 @@ def test_config_cost_keyed_entry_is_looked_up_before_the_mode_entry(tmp_path):
     assert load_hyperparams("E-v0", "torque", cfg, cost="power").n_timesteps == 1
 
 
-def test_experiment_budgets_per_cell():
-    rx = _experiment()
+def test_experiment_budgets_per_cell(study):
+    rx = study
     cfg = rx.parse_args(["--timesteps", "2000", "--stage2-timesteps", "1000", "--servo-timesteps", "1500"])
     assert [rx.budget(cfg, c) for c in rx.stage1()] == [2000, 1500, 2000] * 2  # torque, servo, residual
     assert [rx.budget(cfg, c) for c in rx.stage2("servo")] == [1000] * 3
@@ -96,8 +86,8 @@ def test_experiment_budgets_per_cell():
     assert max(rx.budget(quick, c) for c in rx.stage1() + rx.stage2("servo")) <= 60_000
 
 
-def test_experiment_keeps_an_earlier_agents_stage2_cells(tmp_path):
-    rx = _experiment()
+def test_experiment_keeps_an_earlier_agents_stage2_cells(study, tmp_path):
+    rx = study
     cfg = rx.parse_args(["--runs", str(tmp_path)])
     assert rx.earlier_cells(cfg, "servo") == []
     old = rx.Cell("swimenv/Jellyfish-v0", "bending_rate", "nonlinear", "residual")
@@ -107,8 +97,8 @@ def test_experiment_keeps_an_earlier_agents_stage2_cells(tmp_path):
     assert rx.earlier_cells(cfg, "residual") == []  # the best agent's own cells are not extra
 
 
-def test_experiment_redoes_evaluations_from_another_integrator_step(tmp_path):
-    rx = _experiment()
+def test_experiment_redoes_evaluations_from_another_integrator_step(study, tmp_path):
+    rx = study
     p = tmp_path / "evaluation.json"
     assert not rx.evaluation_current(p)  # missing
     p.write_text(json.dumps({"env_kwargs": {"action_mode": "servo"}}))

@@ -4,22 +4,10 @@ and the table's target-speed marks, on a synthetic runs folder (no training)."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def study():
-    sys.path.insert(0, str(REPO / "experiments"))
-    try:
-        import rl_vs_expert
-    finally:
-        sys.path.pop(0)
-    return rl_vs_expert
 
 
 def test_agents_cells_budgets_and_folders(study, tmp_path):
