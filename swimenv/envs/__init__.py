@@ -3,7 +3,9 @@
 * :class:`SwimmerEnv`: one body (``gymnasium.make("swimenv/Jellyfish-v0")``).
 * :class:`SwimmerVectorEnv`: N bodies as one batched computation
   (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``).
-* :mod:`swimenv.envs.core`: the batched core both use; :mod:`swimenv.envs.render`: drawing.
+* :mod:`swimenv.envs.config`: the validated kwargs (:class:`SwimmerConfig`, their bounds);
+  :mod:`swimenv.envs.model_cache`: the derived model, cached (:func:`build_model`);
+  :mod:`swimenv.envs.core`: the batched core both envs use; :mod:`swimenv.envs.render`: drawing.
 
 Registered ids (after ``import swimenv``, or as ``"swimenv:swimenv/Jellyfish-v0"``):
 ``swimenv/Jellyfish-v0`` (U posture) and ``swimenv/Leech-v0`` (straight chain).

@@ -7,38 +7,37 @@ PD loop, the reward, divergence detection, observations. The Gymnasium classes o
 actions, hold random generators and package results, so the single env and the vector env give
 identical trajectories for the same seeds.
 
+The validated kwargs live in :mod:`swimenv.envs.config` (:class:`SwimmerConfig`), the derived model
+and its cache in :mod:`swimenv.envs.model_cache` (:func:`build_model`); their names are re-exported
+here so the old import paths keep working. The layering is config <- model_cache <- core.
+
 Imports gymnasium nothing, torch nothing: only numpy and the physics.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
-from typing import Any
 
 import numpy as np
 
-from swimenv.costs import COST_NAMES, get_cost
-from swimenv.model.body import BodyParams, parse_actuated
-from swimenv.model.chain import Chain
-from swimenv.model.contact import TaskRules, min_clearance
-from swimenv.model.posture import make_posture
+from swimenv.costs import get_cost
+from swimenv.envs.config import (  # noqa: F401  (re-exported: the old import paths keep working)
+    ACTION_MODES,
+    BACKENDS,
+    DEFAULT_CONTROL_DT,
+    DYNAMICS,
+    KWARG_BOUNDS,
+    MAX_RK4_STEP,
+    SwimmerConfig,
+    _short,
+    numba_available,
+)
+from swimenv.envs.model_cache import _MODEL_CACHE, SwimmerModel, _gait_reference, build_model  # noqa: F401
+from swimenv.model.contact import min_clearance
 
 __all__ = ["SwimmerConfig", "SwimmerModel", "SwimmerCore", "CoreProperties", "build_model", "DEFAULT_CONTROL_DT",
            "MAX_RK4_STEP", "OBS_NAMES"]
 
-# Defaults per action mode, chosen from benchmarks/control_period_study.py (README): a torque held
-# over 1 ms with the expert's feedback refreshed every period holds the optimal gait (2 ms wobbles or
-# diverges, 5 ms diverges); the servo holds it at 5 ms. RK4 steps of 1 ms are indistinguishable from
-# 0.125 ms for the expert (tracking error, speed and power to 4 digits), so the default substeps keep
-# the RK4 step at <= MAX_RK4_STEP[action_mode]. The servo needs shorter steps: its PD closes a fast,
-# overdamped loop (fastest closed-loop eigenvalue -1.53e3 1/s with the default gains, both
-# dynamics), which a policy that jumps its set points excites; at 1 ms (lambda*h = -1.5) the power
-# of such a policy was wrong by up to a sign (benchmarks/servo_integration_study.py), at 0.25 ms
-# (lambda*h = -0.38) it agrees with 62.5 us to ~2%.
-# the gait mode (swimenv/envs/gait_mode.py) tracks its commanded gait with torques held over 1 ms
-DEFAULT_CONTROL_DT = {"torque": 1e-3, "servo": 5e-3, "gait": 1e-3}  # s
-MAX_RK4_STEP = {"torque": 1e-3, "servo": 2.5e-4, "gait": 1e-3}  # s
 # The dense batched solve is faster for small batches, the banded O(n) one from ~16 bodies on
 # (benchmarks/bench_env.py); both agree to rounding (~1e-14).
 FAST_SOLVE_MIN_BATCH = 16
@@ -52,371 +51,6 @@ FAST_SOLVE_MIN_BATCH = 16
 # its cost term; this one 0.04% (tests/test_env_rules.py). The old boxcar over one *nominal* period
 # swung by 24.5 mm/s under a 25 rad/s gait.
 SPEED_TAU_PERIODS = 6.0
-
-ACTION_MODES = ("torque", "servo", "gait")
-DYNAMICS = ("nonlinear", "bilinear")
-BACKENDS = ("numba", "numpy")
-
-
-def numba_available() -> bool:
-    """Whether the compiled backend (``swimenv.model.compiled``, numba) imports."""
-    try:
-        import swimenv.model.compiled  # noqa: F401
-    except ImportError:  # pragma: no cover - numba is a core dependency
-        return False
-    return True
-
-
-# Allowed ranges of the numeric kwargs (closed, in SI units; stated in the SwimmerEnv docstring).
-# They keep make() and step() bounded in time and memory and every reward and info finite:
-# n_links and substeps bound the work per step, control_dt and episode_seconds the steps per
-# episode (<= 1e9), reward_floor x steps stays below 1e15, torque_margin / torque_limit and
-# the gains keep torques and powers finite.
-KWARG_BOUNDS: dict[str, tuple[float, float]] = {
-    "target_speed": (1e-3, 1.0),  # |v| in m/s
-    "n_links": (2, 100),
-    "control_dt": (1e-5, 0.1),
-    "substeps": (1, 1000),
-    "episode_seconds": (1e-5, 1e4),
-    "torque_margin": (0.0, 1e3),
-    "torque_limit": (0.0, 1.0),
-    "w_cost": (0.0, 1e6),
-    "w_speed": (0.0, 1e6),
-    "reward_floor": (0.0, 1e6),
-    "obs_noise": (0.0, 10.0),
-    "reset_noise": (0.0, 1.0),
-    "servo_kp": (0.0, 1.0),
-    "servo_kd": (0.0, 1.0),
-    "servo_margin": (0.0, 100.0),
-    "joint_limit": (0.0, math.pi),
-    "max_rate": (0.0, 1e4),
-    "max_speed": (0.0, 100.0),
-    "phase_clock": (1e-2, 1e4),
-    "c_ref": (1e-30, 1e30),
-    "gait_omega": (1e-2, 1e4),
-}
-
-
-def _short(v) -> str:
-    """A value for an error message, cut to 80 characters (an array prints its type and shape)."""
-    if isinstance(v, np.ndarray):
-        return f"an array of shape {v.shape}"
-    r = repr(v)
-    return r if len(r) <= 80 else r[:77] + "..."
-
-
-@dataclass(frozen=True)
-class SwimmerConfig:
-    """All keyword arguments of the swimmer envs, validated (see the env docstring for meanings)."""
-
-    posture: str = "u"
-    target_speed: float = -0.1
-    cost: str = "power"
-    dynamics: str = "nonlinear"
-    n_links: int = 18
-    actuated: Any = "all"
-    action_mode: str = "torque"
-    control_dt: float | None = None
-    substeps: int | None = None
-    episode_seconds: float = 2.0
-    torque_margin: float = 3.0
-    torque_limit: Any = None
-    w_cost: float = 1.0
-    w_speed: float = 50.0
-    reward_floor: float = 100.0
-    obs_noise: float = 0.0
-    phase_clock: Any = None
-    reset_noise: float = 0.01
-    servo_kp: float = 3e-5
-    servo_kd: float = 9e-8
-    servo_margin: float = 2.0
-    joint_limit: float = 0.9 * math.pi
-    max_rate: float = 500.0
-    max_speed: float = 1.0
-    c_ref: float | None = None
-    gait_omega: float | None = None
-    contact_clearance: float | None = None
-    speed_tau: float | None = None
-    gait_harmonics: int = 1
-    gait_amplitude: float | None = None
-    gait_omega_range: float = 4.0
-    gait_center: str = "zero"
-    backend: str | None = None
-
-    def __post_init__(self) -> None:
-        s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        # Every kwarg is checked for its type and its range (KWARG_BOUNDS, stated in the env
-        # docstring): the bounds keep make() and step() finite in time, memory and value.
-        B = KWARG_BOUNDS
-
-        def choice(name, options, lower=False):
-            v = getattr(self, name)
-            if not isinstance(v, str) or (v.lower() if lower else v) not in options:
-                raise ValueError(f"{name} must be one of {', '.join(map(repr, options))}, got {_short(v)}")
-            return v.lower() if lower else v
-
-        def num(name, value=None, *, optional=False, allow_zero=False):
-            v = getattr(self, name) if value is None else value
-            if v is None and optional:
-                return None
-            lo, hi = B[name]
-            rng = f"[{lo:g}, {hi:g}]" if allow_zero or lo > 0 else f"({lo:g}, {hi:g}]"
-            if isinstance(v, (bool, np.bool_, str, bytes)) or np.ndim(v) != 0:
-                raise ValueError(f"{name} must be a number in {rng}, got {_short(v)}")
-            try:
-                x = float(v)
-            except (TypeError, ValueError):
-                raise ValueError(f"{name} must be a number in {rng}, got {_short(v)}") from None
-            if not (math.isfinite(x) and lo <= x <= hi and (x > 0 or allow_zero or lo > 0)):
-                raise ValueError(f"{name} must be a finite number in {rng}, got {_short(v)}")
-            return x
-
-        def integer(name, value):
-            lo, hi = B[name]
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
-                raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {_short(value)}")
-            return int(value)
-
-        s("posture", choice("posture", ("u", "straight"), lower=True))
-        choice("cost", tuple(COST_NAMES))
-        choice("dynamics", DYNAMICS)
-        choice("action_mode", ACTION_MODES)
-        if self.backend is not None and not isinstance(self.backend, str):
-            raise ValueError(f"backend must be a string or None, got {_short(self.backend)}")
-        lo_v, hi_v = B["target_speed"]
-        v = self.target_speed
-        try:
-            ts = float(v) if not isinstance(v, (bool, np.bool_, str, bytes)) and np.ndim(v) == 0 else math.nan
-        except (TypeError, ValueError):
-            ts = math.nan
-        if not (math.isfinite(ts) and lo_v <= abs(ts) <= hi_v):
-            raise ValueError(f"target_speed must be a signed speed with {lo_v:g} <= |v| <= {hi_v:g} m/s, got {_short(v)}")
-        s("target_speed", ts)
-        s("n_links", integer("n_links", self.n_links))
-        a = self.actuated
-        if not (a is None or isinstance(a, str) or (isinstance(a, (list, tuple, np.ndarray)) and np.ndim(a) == 1
-                                                      and all(isinstance(i, (int, np.integer))
-                                                              and not isinstance(i, (bool, np.bool_)) for i in a))):
-            raise ValueError(f"actuated must be 'all', 'odd', 'even', '1,5,9' (1-based) or a list of 0-based "
-                             f"joint indices, got {_short(a)}")
-        s("actuated", parse_actuated(a, self.n_links))
-        dt = DEFAULT_CONTROL_DT[self.action_mode] if self.control_dt is None else num("control_dt")
-        s("control_dt", dt)
-        if self.substeps is None:
-            # RK4 steps of at most MAX_RK4_STEP (the studies' choice) at any control period
-            s("substeps", max(1, int(math.ceil(dt / MAX_RK4_STEP[self.action_mode] - 1e-9))))
-        s("substeps", integer("substeps", self.substeps))
-        for name in ("episode_seconds", "torque_margin", "reward_floor", "servo_kp", "servo_margin", "joint_limit",
-                     "max_rate", "max_speed"):
-            s(name, num(name))
-        for name in ("w_cost", "w_speed", "obs_noise", "reset_noise", "servo_kd"):
-            s(name, num(name, allow_zero=True))
-        if self.episode_seconds < dt:
-            raise ValueError(f"episode_seconds ({self.episode_seconds}) must be at least one control period ({dt})")
-        if abs(self.target_speed) >= self.max_speed:
-            raise ValueError(f"max_speed ({self.max_speed} m/s) must exceed |target_speed| ({abs(self.target_speed)})")
-        if self.torque_limit is not None:
-            lim = self.torque_limit
-            lo, hi = B["torque_limit"]
-            msg = (f"torque_limit must be a value in ({lo:g}, {hi:g}] N m or one per actuated joint "
-                   f"({len(self.actuated)}), got {_short(lim)}")
-            if isinstance(lim, (str, bytes, bool, dict)) or (np.ndim(lim) == 0 and not isinstance(lim, (int, float, np.number))):
-                raise ValueError(msg)
-            try:
-                lim = np.asarray(lim, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(msg) from None
-            if lim.ndim == 0:
-                lim = np.full(len(self.actuated), float(lim))
-            if lim.shape != (len(self.actuated),) or not np.all(np.isfinite(lim)) or np.any(lim <= lo) \
-                    or np.any(lim > hi):
-                raise ValueError(msg)
-            s("torque_limit", tuple(float(x) for x in lim))
-        pc = self.phase_clock
-        if pc is None or pc is False:
-            s("phase_clock", None)
-        elif pc is True or (isinstance(pc, str) and pc == "gait"):
-            s("phase_clock", "gait")
-        else:
-            s("phase_clock", num("phase_clock"))
-        for name in ("c_ref", "gait_omega"):
-            s(name, num(name, optional=True))
-        for name in ("contact_clearance", "speed_tau"):  # their ranges are checked below
-            v = getattr(self, name, None)
-            if v is not None and (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
-                                                                                          np.floating))):
-                raise ValueError(f"{name} must be a number or None, got {_short(v)}")
-
-        # the task's rules (shared with the gait optimisers, swimenv.model.contact.TaskRules)
-        if self.contact_clearance is not None:
-            cc = self.contact_clearance
-            if isinstance(cc, (bool, str)) or np.ndim(cc) != 0:
-                raise ValueError(f"contact_clearance must be a distance in [0, 1] m or None, got {cc!r}")
-            s("contact_clearance", TaskRules(contact_clearance=float(cc)).contact_clearance)
-        if self.speed_tau is not None:
-            tau = self.speed_tau
-            if isinstance(tau, (bool, str)) or np.ndim(tau) != 0 or not (math.isfinite(float(tau))
-                                                                           and 1e-4 <= float(tau) <= 1e3):
-                raise ValueError(f"speed_tau must be a time constant in [1e-4, 1e3] s or None, got {tau!r}")
-            s("speed_tau", float(tau))
-
-        # the per-stroke gait interface (action_mode="gait", swimenv.envs.gait_mode)
-        k = self.gait_harmonics
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 8:
-            raise ValueError(f"gait_harmonics must be an integer in 1..8, got {k!r}")
-        s("gait_harmonics", int(k))
-        amp = self.joint_limit if self.gait_amplitude is None else self.gait_amplitude
-        if isinstance(amp, (bool, str)) or np.ndim(amp) != 0 or not (math.isfinite(float(amp))
-                                                                       and 0 < float(amp) <= 2 * math.pi):
-            raise ValueError(f"gait_amplitude must be a phasor bound in (0, 2 pi] rad or None (the joint limit), "
-                             f"got {self.gait_amplitude!r}")
-        s("gait_amplitude", float(amp))
-        fr = self.gait_omega_range
-        if isinstance(fr, (bool, str)) or np.ndim(fr) != 0 or not (math.isfinite(float(fr)) and 1 < float(fr) <= 100):
-            raise ValueError(f"gait_omega_range must be a factor in (1, 100], got {fr!r}")
-        s("gait_omega_range", float(fr))
-        if self.gait_center not in ("zero", "paper"):
-            raise ValueError(f"gait_center must be 'zero' (a = 0 is no stroke) or 'paper' (a = 0 is the paper's "
-                             f"optimal gait), got {self.gait_center!r}")
-
-        # the simulation backend (issue 9): the compiled control step whenever numba imports
-        if self.backend is None:
-            s("backend", "numba" if numba_available() else "numpy")
-        elif self.backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS} or None, got {self.backend!r}")
-        elif self.backend == "numba" and not numba_available():  # pragma: no cover
-            raise ValueError("backend='numba' needs numba (pip install numba); use backend='numpy'")
-
-    @classmethod
-    def from_kwargs(cls, **kwargs) -> SwimmerConfig:
-        names = {f.name for f in fields(cls)}
-        bad = sorted(set(kwargs) - names)
-        if bad:
-            raise TypeError(f"unknown swimmer env argument(s) {bad}; valid: {sorted(names)}")
-        return cls(**kwargs)
-
-    @property
-    def rk4_step(self) -> float:
-        """The integrator step, s: ``control_dt / substeps``."""
-        return self.control_dt / self.substeps
-
-    @classmethod
-    def rk4_step_of(cls, env_kwargs: dict) -> float:
-        """The RK4 step an env made with ``env_kwargs`` integrates with (only the timing arguments
-        ``action_mode``, ``control_dt``, ``substeps`` matter; the rest is ignored)."""
-        return cls.from_kwargs(**{k: v for k, v in env_kwargs.items()
-                                  if k in ("action_mode", "control_dt", "substeps")}).rk4_step
-
-    @property
-    def rules(self) -> TaskRules:
-        """The task's shape rules of this env (joint limit, self-contact clearance)."""
-        return TaskRules(joint_limit=min(self.joint_limit, math.pi), contact_clearance=self.contact_clearance)
-
-    def model_key(self) -> tuple:
-        """The fields that determine the derived model (posture, gait, limits)."""
-        return (self.posture, self.target_speed, self.cost, self.dynamics, self.n_links, self.actuated,
-                self.torque_margin, self.torque_limit, self.servo_kp, self.servo_kd, self.servo_margin,
-                self.c_ref, self.gait_omega)
-
-    def as_kwargs(self) -> dict:
-        return asdict(self)
-
-
-# ---------------------------------------------------------------------------- derived model
-@dataclass(frozen=True, eq=False)
-class SwimmerModel:
-    """What the envs derive once per body / cost / speed (cached): the posture, the dynamics,
-    the optimal gait's reference values and the action scaling.
-
-    :ivar c_ref: optimal mean Table I cost (solver), the reward's cost scale.
-    :ivar gait_omega: optimal gait frequency (rad/s); :ivar gait_period: 2 pi / omega (s).
-    :ivar torque_limits: per actuated joint (N m): ``torque_margin`` x the peak |u| of the
-        inverse-dynamics torque along the optimal gait theta*(t) at v = v_o (and of the solver's
-        bilinear torque), floored at 5% of the largest.
-    :ivar servo_range: per actuated joint (rad): ``servo_margin`` x the peak of the set-point
-        offset the expert needs, |phi* - phi_eta + (u_ff + kd phi*_dot) / kp|.
-    """
-
-    posture: Any
-    chain: Chain
-    bilinear: Any
-    gait: Any
-    c_ref: float
-    gait_omega: float
-    gait_period: float
-    torque_limits: np.ndarray
-    servo_range: np.ndarray
-    feedforward_peak: np.ndarray
-
-
-_MODEL_CACHE: dict[tuple, SwimmerModel] = {}
-
-
-def _gait_reference(posture, chain, gait, n_samples: int = 256):
-    """theta*, theta*_dot, theta*_ddot and the inverse-dynamics torque along one period."""
-    T = gait.period
-    t = np.arange(n_samples) * (T / n_samples)
-    th, dth, ddth = gait.theta(t), gait.dtheta(t), gait.ddtheta(t)
-    v = np.broadcast_to(posture.velocity, (n_samples, 2))
-    _, u_id = chain.inverse_dynamics(th, dth, ddth, v)
-    u_bl = np.asarray(gait.u(t))
-    return th, dth, u_id, u_bl
-
-
-def build_model(cfg: SwimmerConfig) -> SwimmerModel:
-    """Derive (or fetch from the cache) the model for a config."""
-    key = cfg.model_key()
-    hit = _MODEL_CACHE.get(key)
-    if hit is not None:
-        return hit
-    body = BodyParams(n_links=cfg.n_links, actuated=cfg.actuated)
-    posture = make_posture(cfg.posture, body, cfg.target_speed)
-    chain = Chain(posture.body)
-    bilinear = None
-    if cfg.dynamics == "bilinear":
-        from swimenv.model.bilinear import bilinearize
-
-        bilinear = bilinearize(posture)
-    need_gait = cfg.c_ref is None or cfg.gait_omega is None or cfg.torque_limit is None
-    gait = None
-    n_act = len(cfg.actuated)
-    ff_peak = np.full(n_act, np.nan)
-    servo_range = np.full(n_act, np.nan)
-    if need_gait:
-        from swimenv.gait import solve_gait
-
-        try:
-            gait = solve_gait(posture, cfg.cost, amplitude_bound=10.0)
-        except (ValueError, ArithmeticError) as exc:  # GaitError and friends are ValueErrors
-            raise ValueError(
-                f"no optimal gait for cost {cfg.cost!r} on this body ({exc}); the env needs the optimal mean "
-                "cost to scale the reward: pass c_ref=..., gait_omega=... and torque_limit=... explicitly"
-            ) from exc
-    c_ref = cfg.c_ref if cfg.c_ref is not None else float(gait.mean_cost)
-    if not (math.isfinite(c_ref) and c_ref > 0):
-        raise ValueError(f"the optimal mean cost c_ref must be > 0 to scale the reward, got {c_ref}")
-    omega = cfg.gait_omega if cfg.gait_omega is not None else float(gait.omega)
-    if gait is not None:
-        th, dth, u_id, u_bl = _gait_reference(posture, chain, gait)
-        ff_peak = np.maximum(np.max(np.abs(u_id), axis=0), np.max(np.abs(u_bl), axis=0))
-        B_a = chain.B_act
-        phi_eta = posture.eta @ B_a
-        off = th @ B_a - phi_eta + (u_id + cfg.servo_kd * (dth @ B_a)) / cfg.servo_kp
-        peak = np.max(np.abs(off), axis=0)
-        servo_range = cfg.servo_margin * np.maximum(peak, 0.05 * peak.max())
-    if cfg.torque_limit is not None:
-        limits = np.asarray(cfg.torque_limit, dtype=float)
-    else:
-        limits = cfg.torque_margin * np.maximum(ff_peak, 0.05 * ff_peak.max())
-    if np.any(~np.isfinite(servo_range)):
-        # no gait available (explicit c_ref / omega / limits): a set-point range of 1 rad
-        servo_range = np.ones(n_act)
-    for a in (limits, servo_range, ff_peak):
-        a.flags.writeable = False
-    model = SwimmerModel(posture, chain, bilinear, gait, c_ref, omega, 2 * math.pi / omega, limits,
-                         servo_range, ff_peak)
-    _MODEL_CACHE[key] = model
-    return model
 
 
 # ---------------------------------------------------------------------------- observation layout
