@@ -12,10 +12,17 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="session")
 def study():
-    """experiments/rl_vs_expert.py as a module (it is a script, not part of the package)."""
+    """The RL study: :mod:`swimenv.study`'s names plus its entry point's (``experiments/rl_vs_expert.py``,
+    a script, not part of the package: ``parse_args``, ``main``)."""
+    import types
+
+    import swimenv.study as pkg
+
     sys.path.insert(0, str(REPO / "experiments"))
     try:
         import rl_vs_expert
     finally:
         sys.path.pop(0)
-    return rl_vs_expert
+    names = {n: getattr(pkg, n) for n in pkg.__all__}
+    names.update(parse_args=rl_vs_expert.parse_args, main=rl_vs_expert.main)
+    return types.SimpleNamespace(**names)
