@@ -11,7 +11,7 @@ import pytest
 
 import swimenv  # noqa: F401
 from swimenv.envs.core import _STATE_FIELDS, SwimmerConfig, SwimmerCore, build_model
-from swimenv.expert_core import GaitReference, feedforward_torque
+from swimenv.expert.reference import GaitReference, feedforward_torque
 from swimenv.model import compiled as cm
 from swimenv.model.contact import min_clearance
 

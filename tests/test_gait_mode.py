@@ -129,10 +129,10 @@ def test_vector_env_equals_single_envs_and_pickles():
 
 
 def test_ramp_helper_derivatives_match_finite_differences():
-    """expert_core.ramped (the start-up ramp shared by the experts and the gait interface): its first
+    """swimenv.expert.reference.ramped (the start-up ramp shared by the experts and the gait interface): its first
     and second derivatives are those of s(t) g(t) (central differences, h = 1e-5 s: error ~h^2 |f'''|
     ~ 1e-6 of the scale here), per-body ramp lengths, and no ramp (length 0) leaves g unchanged."""
-    from swimenv.expert_core import ramped
+    from swimenv.expert.reference import ramped
 
     w, T = 30.0, np.array([0.2, 0.35, 0.0])
 

@@ -18,7 +18,7 @@ def test_physics_and_solver_work_without_gymnasium_or_torch():
         from swimenv.model import u_posture, Chain
         from swimenv.model.bilinear import bilinearize
         from swimenv.gait import solve_gait
-        import swimenv.expert_core, swimenv.costs
+        import swimenv.expert.reference, swimenv.costs
         sol = solve_gait(u_posture(), "power")
         assert 39 < sol.omega < 40.5, sol.omega
         print("ok")

@@ -42,7 +42,7 @@ import math
 import numpy as np
 
 from swimenv.envs.core import SwimmerConfig, SwimmerCore
-from swimenv.expert_core import feedforward_torque, ramped
+from swimenv.expert.reference import feedforward_torque, ramped
 
 __all__ = ["GaitModeCore", "make_core", "gait_action", "gait_from_action", "TRACKING_KP", "TRACKING_KD"]
 
@@ -51,10 +51,15 @@ TRACKING_KD = 9e-8  # N m s / rad
 
 
 def make_core(cfg: SwimmerConfig, num_envs: int):
-    """The simulation core of an env: :class:`GaitModeCore` for ``action_mode="gait"``, else
+    """The simulation core of an env: :class:`GaitModeCore` for ``action_mode="gait"``,
+    :class:`~swimenv.envs.oscillator.OscillatorModeCore` for ``"oscillator"``, else
     :class:`~swimenv.envs.core.SwimmerCore`."""
     if cfg.action_mode == "gait":
         return GaitModeCore(cfg, num_envs)
+    if cfg.action_mode == "oscillator":  # the policy-driven oscillator (swimenv.envs.oscillator)
+        from swimenv.envs.oscillator import OscillatorModeCore
+
+        return OscillatorModeCore(cfg, num_envs)
     return SwimmerCore(cfg, num_envs)
 
 

@@ -801,7 +801,7 @@ def derivative(y, u, vec, mats, C1, C2, E0, C0, act, dyn, mass):
 
 @njit(**_JIT)
 def reference_states(t, eta, hat_re, hat_im, omega, ramp):
-    """theta*, theta*_dot, theta*_ddot (N, n) of :class:`swimenv.expert_core.GaitReference` at
+    """theta*, theta*_dot, theta*_ddot (N, n) of :class:`swimenv.expert.reference.GaitReference` at
     times t (N,): eta + s(t) Re[theta_hat e^{j omega t}] (the amplitude scale folded into the
     phasor), s the C^2 smootherstep over ``ramp`` seconds (ramp <= 0: no ramp)."""
     N = t.shape[0]

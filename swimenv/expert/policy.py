@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from swimenv.expert_core import GaitReference, SpeedUnreachableError, feedforward_torque, speed_matched_scale
+from swimenv.expert.reference import GaitReference, SpeedUnreachableError, feedforward_torque, speed_matched_scale
 
 __all__ = ["ExpertPolicy", "GaitReference", "OptimalGaitReference", "SpeedUnreachableError", "DEFAULT_KP",
            "DEFAULT_KD", "optimal_gait_of", "EXPERT_OPTIMAL_STARTS"]
@@ -139,7 +139,7 @@ class OptimalGaitReference:
 
     def at(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(theta*, theta*_dot, theta*_ddot) at times t (N,), each (N, n)."""
-        from swimenv.expert_core import ramped
+        from swimenv.expert.reference import ramped
 
         t = np.atleast_1d(np.asarray(t, dtype=float))
         g = self.gait
