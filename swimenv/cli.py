@@ -1,13 +1,15 @@
 """The ``swimenv`` command line: one subcommand per module in :mod:`swimenv.commands`.
 
 Each command module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
-Errors a user can fix (bad input, infeasible problems) print one line to stderr and exit 2.
+Errors a user can fix (bad input, infeasible problems) print one line to stderr and exit 2, never a
+traceback (:func:`main`).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 # name -> module; modules are imported only when their command runs (keeps --help fast).
@@ -22,6 +24,9 @@ COMMANDS: dict[str, str] = {
     "tune": "swimenv.commands.tune",
     "demos": "swimenv.commands.demos",
 }
+
+
+_NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$|^-(?:inf|nan|infinity)$", re.IGNORECASE)
 
 
 class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -50,11 +55,36 @@ def build_parser() -> argparse.ArgumentParser:
                            formatter_class=_DefaultsFormatter)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
+        # argparse takes "-1e9" or "-inf" for an option (its pattern knows only -1 and -1.5): then
+        # `--speed -1e9` said "expected one argument"; these parse as the negative numbers they are
+        p._negative_number_matcher = _NEGATIVE_NUMBER
     return parser
 
 
 class UserError(Exception):
     """An error the user can fix; printed as one line, exit code 2."""
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (a multi-line message is joined with "; ")."""
+    text = str(exc).strip() or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}"
+    return "; ".join(ln.strip() for ln in text.splitlines() if ln.strip())
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions that mean bad input: printed as one line, exit 2.
+
+    ValueError / TypeError: a value or type the commands or the env refuse (they name the
+    parameter and its range); OSError: missing, unreadable or unwritable paths; gymnasium's own
+    errors (unknown ids, wrong versions) once gymnasium is imported.
+    """
+    errors: list[type[BaseException]] = [UserError, ValueError, TypeError, OSError]
+    gym_error = sys.modules.get("gymnasium.error")
+    if gym_error is not None:
+        errors.append(gym_error.Error)
+    return tuple(errors)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,8 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
-    except (UserError, ValueError, OSError) as exc:  # OSError: missing, unreadable or unwritable paths
-        print(f"swimenv {args.command}: error: {exc}", file=sys.stderr)
+    except _user_errors() as exc:
+        print(f"swimenv {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"swimenv {args.command}: interrupted", file=sys.stderr)
