@@ -18,12 +18,18 @@ HELP = ("Solve the optimal harmonic gait of the bilinear model (eq. 3) for a Tab
         "env's rules (joint limit, self-contact clearance).")
 
 ENFORCED_STEPS = 500  # RK4 steps per period for the enforced-gait velocity (converged to ~1e-12 m/s)
+# Size bounds (stated in --help): the bilinear solve at n = 100 takes ~8 s (n = 1000 did not end);
+# K and the iterations bound the nonlinear programme's size and time.
+MAX_LINKS = 100
+MAX_HARMONICS = 8
+MAX_ITER = 5000
+DEFAULT_STARTS_TEXT = "frequency-scaled,large-slow,asymmetric"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--posture", choices=["u", "straight"], default="u", help="nominal posture eta")
-    p.add_argument("--links", type=int, default=18, help="number of links n (>= 2)")
-    p.add_argument("--speed", type=float, default=-0.1, help="nominal signed speed v_x in m/s")
+    p.add_argument("--links", type=int, default=18, help=f"number of links n, 2..{MAX_LINKS}")
+    p.add_argument("--speed", type=float, default=-0.1, help="nominal signed speed v_x in m/s, 1e-3 <= |v_x| <= 1")
     p.add_argument("--cost", default="power",
                    help="Table I cost: perturbation, joint_deflection, bending_rate, torque, torque_rate, power")
     p.add_argument("--amplitude-bound", default=None, metavar="A",
@@ -34,11 +40,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dynamics", choices=["nonlinear", "bilinear"], default="nonlinear",
                    help="with --model nonlinear: the dynamics the optimiser uses (eq. 1, or eq. 3 for the bilinear "
                         "env's yardstick)")
-    p.add_argument("--harmonics", type=int, default=1, metavar="K", help="with --model nonlinear: harmonics K >= 1")
-    p.add_argument("--starts", default="frequency-scaled,large-slow,asymmetric",
+    p.add_argument("--harmonics", type=int, default=1, metavar="K",
+                   help=f"with --model nonlinear: harmonics K, 1..{MAX_HARMONICS}")
+    p.add_argument("--starts", default=None,
                    help="with --model nonlinear: comma-separated starts (frequency-scaled, large-slow, asymmetric, "
-                        "amplitude)")
-    p.add_argument("--max-iter", type=int, default=300, help="with --model nonlinear: SLSQP iterations per start")
+                        "amplitude; default frequency-scaled,large-slow,asymmetric)")
+    p.add_argument("--max-iter", type=int, default=None,
+                   help=f"with --model nonlinear: optimiser iterations per start, 1..{MAX_ITER} (default 300)")
     p.add_argument("--joint-limit", type=float, default=None, metavar="RAD",
                    help="with --model nonlinear: max |phi_j| in rad, in (0, pi] (default 0.9 pi, the env's)")
     p.add_argument("--contact-clearance", type=float, default=None, metavar="M",
@@ -183,23 +191,32 @@ def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *
 
 
 def run(args: argparse.Namespace) -> int:
+    from swimenv.commands._checks import int_in
     from swimenv.costs import get_cost
     from swimenv.model import BodyParams, make_posture
 
-    if args.links < 2:
-        raise ValueError(f"--links must be >= 2, got {args.links}")
+    int_in("--links", args.links, 2, MAX_LINKS)
+    if not (np.isfinite(args.speed) and 1e-3 <= abs(args.speed) <= 1.0):
+        raise ValueError(f"--speed must be a finite number with 1e-3 <= |v_x| <= 1 m/s, got {args.speed}")
     cost = get_cost(args.cost).name  # unknown names list the valid ones
     nonlinear = args.model == "nonlinear"
     text = args.amplitude_bound if args.amplitude_bound is not None else ("none" if nonlinear else "10")
     bound = parse_bound(text)
-    if args.harmonics < 1:
-        raise ValueError(f"--harmonics must be an integer >= 1, got {args.harmonics}")
-    if not nonlinear and (args.harmonics != 1 or args.joint_limit is not None or args.contact_clearance is not None
-                          or args.dynamics != "nonlinear"):
-        raise ValueError("--harmonics, --dynamics, --joint-limit and --contact-clearance need --model nonlinear")
-    if args.max_iter < 1:
-        raise ValueError(f"--max-iter must be >= 1, got {args.max_iter}")
-    starts = tuple(tok.strip() for tok in str(args.starts).split(",") if tok.strip())
+    int_in("--harmonics", args.harmonics, 1, MAX_HARMONICS)
+    if not nonlinear:
+        given = [flag for flag, on in (("--harmonics", args.harmonics != 1), ("--dynamics", args.dynamics != "nonlinear"),
+                                       ("--joint-limit", args.joint_limit is not None),
+                                       ("--contact-clearance", args.contact_clearance is not None),
+                                       ("--starts", args.starts is not None), ("--max-iter", args.max_iter is not None))
+                 if on]
+        if given:
+            raise ValueError(f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} only with --model "
+                             "nonlinear (Theorem 1's bilinear solve "
+                             "has no starts, iterations, harmonics or rules)")
+    max_iter = 300 if args.max_iter is None else int_in("--max-iter", args.max_iter, 1, MAX_ITER)
+    starts = tuple(tok.strip() for tok in str(args.starts or DEFAULT_STARTS_TEXT).split(",") if tok.strip())
+    if not starts:
+        raise ValueError(f"--starts must name at least one start, got {args.starts!r}")
     body = BodyParams(n_links=args.links, actuated=args.actuated)
     posture = make_posture(args.posture, body, args.speed)
     if nonlinear:
@@ -208,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
         jl = DEFAULT_JOINT_LIMIT if args.joint_limit is None else args.joint_limit
         rules = TaskRules(joint_limit=jl, contact_clearance=args.contact_clearance)
         rec = nonlinear_record(posture, cost, bound, args.symmetric, harmonics=args.harmonics,
-                               dynamics=args.dynamics, rules=rules, starts=starts, max_iter=args.max_iter)
+                               dynamics=args.dynamics, rules=rules, starts=starts, max_iter=max_iter)
     else:
         rec = solve_record(posture, cost, bound, args.symmetric)
         rec = {"model": "bilinear", "harmonics": 1, **rec,
