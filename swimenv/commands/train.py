@@ -8,6 +8,8 @@ import json
 import os
 import sys
 
+from swimenv.rl.registry import ALGO_NAMES, DEFAULT_ALGO, DEFAULT_MODE, DEFAULT_NOISE, MODES, NOISES
+
 NAME = "train"
 HELP = ("Train a Stable-Baselines3 agent (PPO, SAC, TD3, TQC or CrossQ; --noise white|pink|gsde) on a "
         "swimmer env with the hyperparameters of baselines/<algo>.yml (rl-zoo format): native vector env, "
@@ -33,13 +35,13 @@ def parse_kv(items: list[str] | None) -> dict:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", required=True, help="Gymnasium id, e.g. swimenv/Jellyfish-v0")
     p.add_argument("--cost", default=None, help="Table I cost (env kwarg cost; default: the env's, power)")
-    p.add_argument("--algo", default="ppo", choices=["ppo", "sac", "td3", "tqc", "crossq"],
+    p.add_argument("--algo", default=DEFAULT_ALGO, choices=list(ALGO_NAMES),
                    help="RL algorithm: ppo (on-policy), sac, td3 (SB3), tqc, crossq (sb3-contrib), "
                         "hyperparameters from baselines/<algo>.yml")
-    p.add_argument("--noise", default="white", choices=["white", "pink", "gsde"],
+    p.add_argument("--noise", default=DEFAULT_NOISE, choices=list(NOISES),
                    help="exploration: white (the algorithm's own; TD3: the entry's noise_type/noise_std), "
                         "pink (1/f noise, pink-noise-rl: sac, tqc, crossq, td3), gsde (use_sde: ppo, sac, tqc)")
-    p.add_argument("--mode", default="torque", choices=["torque", "servo", "residual", "gait"],
+    p.add_argument("--mode", default=DEFAULT_MODE, choices=list(MODES),
                    help="torque: the agent sets joint torques; servo: servo set points; "
                         "residual: a bounded torque correction to the expert's; gait: one stroke's "
                         "joint phasors and frequency per decision (action_mode='gait')")

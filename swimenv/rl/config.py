@@ -37,8 +37,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from swimenv.rl.registry import DEFAULT_ALGO
+
 __all__ = [
     "Hyperparams",
+    "LinearSchedule",
     "default_config_path",
     "horizon_gamma",
     "load_hyperparams",
@@ -53,7 +56,7 @@ _ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "normalize_kwargs",
              "save_freq", "noise_type", "noise_std", "noise_seq_len")
 
 
-def default_config_path(algo: str = "ppo") -> Path:
+def default_config_path(algo: str = DEFAULT_ALGO) -> Path:
     """``baselines/<algo>.yml`` of the source checkout (the repository root holds ``baselines/``)."""
     here = Path(__file__).resolve()
     for parent in here.parents:
@@ -75,17 +78,27 @@ def horizon_gamma(horizon_seconds: float, control_dt: float) -> float:
     return 1.0 - 1.0 / steps
 
 
+@dataclass(frozen=True)
+class LinearSchedule:
+    """rl-zoo's ``lin_<x>``: ``x * progress_remaining``, from x at the start to 0 at the end.
+
+    A module-level class (not a closure), so a model that holds it pickles it by reference: the
+    saved archive carries no source file path of the machine that wrote it.
+
+    :param start: the value at the start of training.
+    """
+
+    start: float
+
+    def __call__(self, progress_remaining: float) -> float:
+        return float(progress_remaining) * self.start
+
+
 def parse_schedule(value):
     """rl-zoo's ``lin_<x>`` (linear decay from x to 0) -> a callable of progress_remaining; numbers pass."""
     if isinstance(value, str):
         if value.startswith("lin_"):
-            start = float(value[4:])
-
-            def schedule(progress_remaining: float) -> float:
-                return progress_remaining * start
-
-            schedule.__name__ = f"lin_{start:g}"
-            return schedule
+            return LinearSchedule(float(value[4:]))
         return float(value)
     return value
 
@@ -330,12 +343,12 @@ def entry_to_hyperparams(key: str, entry: dict) -> Hyperparams:
 
 
 def load_hyperparams(env_id: str, mode: str | None = None, path: str | os.PathLike | None = None,
-                     algo: str = "ppo", cost: str | None = None) -> Hyperparams:
+                     algo: str = DEFAULT_ALGO, cost: str | None = None) -> Hyperparams:
     """The entry for ``env_id:mode:cost``, ``env_id:mode`` or ``env_id`` (the first that exists) in
     ``path`` (default ``baselines/<algo>.yml``).
 
     :param env_id: Gymnasium id.
-    :param mode: action mode of the agent (``torque`` | ``servo`` | ``residual``), or None.
+    :param mode: training mode of the agent (one of :data:`swimenv.rl.registry.MODES`), or None.
     :param path: the YAML file.
     :param algo: algorithm name, for the default file.
     :param cost: Table I cost name, or None (a cost-keyed entry needs ``mode`` too).

@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from swimenv.rl.records import ALGOS, _jsonable, latest_checkpoint, make_venv, wrap_mode, write_json_atomic
+from swimenv.rl.registry import DEFAULT_ALGO, DEFAULT_MODE
 
 __all__ = [
     "TRANSIENT_SECONDS",
@@ -442,7 +443,7 @@ def load_run_info(run_dir: Path | None) -> dict:
         raise PolicyLoadError(f"cannot read {run_dir / 'run.json'}: {exc}") from None
 
 
-def load_sb3_model(model_path: Path, algo: str = "ppo", device: str = "cpu"):
+def load_sb3_model(model_path: Path, algo: str = DEFAULT_ALGO, device: str = "cpu"):
     """Load an SB3 model, turning every failure into a one-line :class:`PolicyLoadError`."""
     import zipfile
 
@@ -516,8 +517,8 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
                              f"{info.get('mode')!r}); it cannot act with action_mode={overrides['action_mode']!r} "
                              "(--mode applies to the expert; drop it for a trained policy)")
         env_kwargs = {**info.get("env_kwargs", {}), **overrides}
-        mode = info.get("mode", "torque")
-        agent = load_sb3_model(model_path, info.get("algo", "ppo"))
+        mode = info.get("mode", DEFAULT_MODE)
+        agent = load_sb3_model(model_path, info.get("algo", DEFAULT_ALGO))
         venv = make_venv(env_id, episodes, seed, env_kwargs)
         venv = wrap_mode(venv, mode, info.get("hyperparams", {}).get("vec_env_wrapper", []))
         raw_fn = None

@@ -41,6 +41,15 @@ from typing import Any
 
 import numpy as np
 
+from swimenv.rl.registry import (
+    ALGO_NAMES,
+    NOISES,
+    PINK_ACTION_NOISE_ALGOS,
+    PINK_ALGOS,
+    SUPPORTED_NOISES,
+    unsupported_noise_reason,
+)
+
 __all__ = [
     "NOISES",
     "SUPPORTED_NOISES",
@@ -51,20 +60,6 @@ __all__ = [
     "noise_algo_kwargs",
 ]
 
-NOISES = ("white", "pink", "gsde")
-SUPPORTED_NOISES: dict[str, tuple[str, ...]] = {
-    "ppo": ("white", "gsde"),
-    "sac": ("white", "pink", "gsde"),
-    "td3": ("white", "pink"),
-    "tqc": ("white", "pink", "gsde"),
-    "crossq": ("white", "pink"),
-}
-_WHY = {
-    ("ppo", "pink"): "PPO's likelihood ratio needs actions drawn from its own white Gaussian policy",
-    ("td3", "gsde"): "TD3's actor is deterministic (gSDE perturbs a stochastic actor's weights)",
-    ("crossq", "gsde"): "sb3-contrib's CrossQ does not support gSDE",
-}
-PINK_ALGOS = ("sac", "tqc", "crossq")  # stochastic actors whose action_dist is replaced
 
 
 def supported_pairs() -> str:
@@ -82,9 +77,9 @@ def check_noise(algo: str, noise: str) -> None:
     if noise not in NOISES:
         raise ValueError(f"--noise must be one of {', '.join(NOISES)}, got {noise!r}")
     if algo not in SUPPORTED_NOISES:
-        raise ValueError(f"--algo must be one of {', '.join(SUPPORTED_NOISES)}, got {algo!r}")
+        raise ValueError(f"--algo must be one of {', '.join(ALGO_NAMES)}, got {algo!r}")
     if noise not in SUPPORTED_NOISES[algo]:
-        why = _WHY.get((algo, noise), "not implemented")
+        why = unsupported_noise_reason(algo, noise)
         raise ValueError(f"--noise {noise} is not supported with --algo {algo} ({why}); "
                          f"supported pairs: {supported_pairs()}")
 
@@ -126,7 +121,7 @@ def noise_algo_kwargs(algo: str, noise: str, *, hp: Any, n_actions: int, n_envs:
 
     if noise == "gsde":
         return {"use_sde": True}
-    if noise == "pink" and algo == "td3":
+    if noise == "pink" and algo in PINK_ACTION_NOISE_ALGOS:
         sd = hp.noise_std
         if sd is None or not float(sd) > 0:
             raise ValueError(f"--noise pink with td3 needs noise_std > 0 in the entry {hp.key!r}, got {sd!r}")

@@ -41,14 +41,18 @@ from typing import Any
 
 import numpy as np
 
+from swimenv.rl.registry import ALGOS, MODES, OFF_POLICY_ALGOS, RESIDUAL_MODE, mode_env_kwargs
+
 __all__ = [
     "ALGOS",
     "EVAL_CSV_FIELDS",
     "KEEP_CHECKPOINTS",
     "MODES",
+    "OFF_POLICY_ALGOS",
     "RecordError",
     "append_csv",
     "checkpoint_candidates",
+    "core_of_venv",
     "latest_checkpoint",
     "make_venv",
     "mode_env_kwargs",
@@ -60,7 +64,6 @@ __all__ = [
     "write_json_atomic",
 ]
 
-MODES = ("torque", "servo", "residual", "gait")
 KEEP_CHECKPOINTS = 2
 MAX_BODIES = 4096  # bodies in one vector env (training batch or evaluation episodes at once)
 EVAL_CSV_FIELDS = ("timesteps", "wall_seconds", "mean_reward", "std_reward", "mean_cost", "v_x", "abs_v_y",
@@ -72,35 +75,7 @@ class RecordError(ValueError):
     """A record of a run cannot be read; the message names the file and the fix (one line)."""
 
 
-# ---------------------------------------------------------------------------- algorithms and envs
-_ALGO_PATHS = {"ppo": ("stable_baselines3", "PPO"), "sac": ("stable_baselines3", "SAC"),
-               "td3": ("stable_baselines3", "TD3"), "tqc": ("sb3_contrib", "TQC"),
-               "crossq": ("sb3_contrib", "CrossQ")}
-OFF_POLICY_ALGOS = ("sac", "td3", "tqc", "crossq")  # keep a replay buffer (saved with their checkpoints)
-
-
-class _LazyAlgos(dict):
-    """Algorithm name -> SB3 class, imported on first use (``ALGOS["sac"]``); ``list(ALGOS.names())``."""
-
-    @staticmethod
-    def names() -> tuple[str, ...]:
-        return tuple(_ALGO_PATHS)
-
-    def __contains__(self, key) -> bool:
-        return key in _ALGO_PATHS
-
-    def __missing__(self, key):
-        if key not in _ALGO_PATHS:
-            raise KeyError(f"unknown algorithm {key!r} (supported: {', '.join(_ALGO_PATHS)})")
-        mod, name = _ALGO_PATHS[key]
-        cls = getattr(importlib.import_module(mod), name)
-        self[key] = cls
-        return cls
-
-
-ALGOS: dict[str, Any] = _LazyAlgos()
-
-
+# ---------------------------------------------------------------------------- envs
 def make_venv(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = None):
     """An SB3 VecEnv of ``n_envs`` bodies: for swimenv ids the native batched vector env through
     :func:`swimenv.rl.vec_adapter.make_sb3_vec_env` (one batched call steps all bodies); for other
@@ -135,6 +110,24 @@ def make_venv(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = Non
     return venv
 
 
+def core_of_venv(venv) -> Any:
+    """The batched simulation core behind a swimenv env (single, vector, SB3 adapter, wrapped), or
+    None for other envs (the stand-ins of the tests)."""
+    seen: set[int] = set()
+    todo = [venv]
+    while todo:
+        env = todo.pop(0)
+        if env is None or id(env) in seen:
+            continue
+        seen.add(id(env))
+        for obj in (env, getattr(env, "unwrapped", None)):
+            core = getattr(obj, "core", None)
+            if core is not None:
+                return core
+        todo += [getattr(env, attr, None) for attr in ("venv", "env", "vector_env")]
+    return None
+
+
 def _import_dotted(name: str):
     mod, _, attr = name.rpartition(".")
     if not mod:
@@ -148,20 +141,12 @@ def _import_dotted(name: str):
 def wrap_mode(venv, mode: str, wrappers=()):
     """Apply the entry's ``vec_env_wrapper`` list (residual mode: ResidualVecEnv, added if missing)."""
     specs = [tuple(w) for w in (wrappers or [])]
-    if mode == "residual" and not any(name.endswith("ResidualVecEnv") for name, _ in specs):
+    if mode == RESIDUAL_MODE and not any(name.endswith("ResidualVecEnv") for name, _ in specs):
         specs.append(("swimenv.rl.residual.ResidualVecEnv", {}))
     for name, kw in specs:
         cls = _import_dotted(name)
         venv = cls.from_venv(venv, **kw) if hasattr(cls, "from_venv") else cls(venv, **kw)
     return venv
-
-
-def mode_env_kwargs(mode: str) -> dict:
-    """The env kwargs a training mode implies (servo agents act through the servo, gait agents through
-    the per-stroke gait interface)."""
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    return {"action_mode": mode if mode in ("servo", "gait") else "torque"}
 
 
 # ---------------------------------------------------------------------------- JSON

@@ -41,10 +41,10 @@ from typing import Any
 import yaml
 
 from swimenv.rl.config import default_config_path
+from swimenv.rl.registry import TUNE_MODES
 
 __all__ = ["TuneResult", "tune", "best_entry", "TUNE_MODES"]
 
-TUNE_MODES = ("torque", "servo")
 MIN_BATCH = 64  # smallest PPO minibatch a trial may use (module docstring)
 WORKER_ID = f"{socket.gethostname()}:{os.getpid()}"
 
