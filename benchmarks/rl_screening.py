@@ -1,0 +1,610 @@
+"""RL screening of issue 20 (item 1): which levers let a from-scratch agent swim on the nonlinear
+Jellyfish, under one fixed protocol. CleanRL style: one config dataclass, one table of levers, one
+run per call.
+
+    python benchmarks/rl_screening.py --list                  # the levers and their commands
+    python benchmarks/rl_screening.py --lever a --seed 0      # train (or resume) + evaluate one run
+    python benchmarks/rl_screening.py --report                # table (JSON + Markdown) and figure
+
+The fixed protocol (every lever):
+
+* env ``swimenv/Jellyfish-v0``, nonlinear dynamics, the power cost (Table I), the reward of ``-v0``;
+* a screening budget of ``Config.timesteps`` env steps (200k; the issue asks 1M x 3 seeds, which did
+  not fit the session: seed 0 for each lever, seeds 1 and 2 for the best two; the lead ``a`` seed 0
+  ran 300k, and every run's curve is also read at ``Config.compare_at`` = 200k);
+* the learning curve is the training's own evaluation (``eval.csv``: 4 deterministic episodes of
+  the training's episode length every 20k steps, metrics after the 0.5 s start-up);
+* the final evaluation is the same for every lever (``evaluation.json``): the final policy,
+  deterministic, 8 episodes (seeds 1000-1007) of **6 s** (``episode_seconds=6`` for every run, so a
+  2 s run is judged on the same steady strokes as a 6 s one), metrics after 0.5 s
+  (:func:`swimenv.rl.evaluate.evaluate_policy_spec`);
+* the yardstick: the K = 1 optimum of the nonlinear Jellyfish, ``expert-optimal``, 0.653 mW at
+  -100 mm/s (experiments/results/rl_vs_expert.json).
+
+PPO levers run ``swimenv train`` (resumable: the same command with ``--resume``, added when the run
+folder holds a run.json). ARS (sb3-contrib, not among ``swimenv train --algo``) is trained here with
+sb3-contrib's ``ARS`` on the same vector env, with checkpoints every 50k steps and the same
+``eval.csv`` columns. One run at a time, one thread (torch, OpenBLAS).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+REPO = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Config:
+    """The screening protocol.
+
+    :param env_id: Gymnasium id.
+    :param cost: Table I cost.
+    :param dynamics: env dynamics.
+    :param timesteps: env-step budget of one run.
+    :param compare_at: the step count at which every run's learning curve is read for the table.
+    :param runs: the runs' root folder.
+    :param eval_episodes: final-evaluation episodes.
+    :param eval_seed: first final-evaluation episode seed.
+    :param eval_episode_seconds: episode length of the final evaluation, s.
+    :param transient: start-up excluded from the metrics, s.
+    :param optimum_cost: the K = 1 optimum's mean power, W (``expert-optimal``).
+    :param target_speed: the target v_x, m/s.
+    :param results: the table's stem (``.json`` and ``.md`` are written).
+    :param figure: the learning-curve figure.
+    """
+
+    env_id: str = "swimenv/Jellyfish-v0"
+    cost: str = "power"
+    dynamics: str = "nonlinear"
+    timesteps: int = 200_000
+    compare_at: int = 200_000
+    runs: Path = REPO / "experiments" / "runs" / "screening-v2"
+    eval_episodes: int = 8
+    eval_seed: int = 1000
+    eval_episode_seconds: float = 6.0
+    transient: float = 0.5
+    optimum_cost: float = 0.653e-3
+    target_speed: float = -0.1
+    results: Path = REPO / "experiments" / "results" / "rl_screening"
+    figure: Path = REPO / "docs" / "figures" / "rl_screening_curves.png"
+
+
+@dataclass(frozen=True)
+class Lever:
+    """One row of the screening.
+
+    :param about: what the lever changes against the lead ``a``.
+    :param args: ``swimenv train`` arguments besides env / cost / dynamics / budget / seed / out.
+    :param algo: ``ppo`` (via ``swimenv train``) or ``ars`` (sb3-contrib, trained here).
+    :param ars: ARS settings (``algo="ars"``).
+    """
+
+    about: str
+    args: tuple[str, ...]
+    algo: str = "ppo"
+    ars: dict = field(default_factory=dict)
+
+
+# a: the issue's lead. Servo set points every 20 ms (the servo inside at the 0.25 ms RK4 step),
+# gamma 0.96 (horizon 1/(1-gamma) = 25 steps = 0.5 s = 2 optimal strokes), gae_lambda 0.8
+# (advantage horizon 1/(1-gamma lambda) = 4.3 steps = 0.086 s), 16 x 64 steps = 1.28 s per body.
+_SERVO = ("--mode", "servo")
+_A = (*_SERVO, "--env-kwarg", "control_dt=0.02", "--hyper", "gamma=0.96", "--hyper", "gae_lambda=0.8",
+      "--hyper", "n_steps=64")
+_NET = "activation_fn=nn.Tanh, net_arch=dict(pi=[128, 128], vf=[128, 128])"
+
+
+def _translated(dt: float) -> tuple[str, ...]:
+    """a at another decision period ``dt``, with a's horizons kept in seconds: gamma = 1 - dt/0.5 s,
+    gae_lambda from the advantage horizon 0.086 s (1/(1-gamma lambda) = 0.086 s / dt), n_steps =
+    1.28 s / dt."""
+    gamma = 1.0 - dt / 0.5
+    adv_steps = (1.0 / (1.0 - 0.96 * 0.8)) * 0.02 / dt
+    lam = (1.0 - 1.0 / adv_steps) / gamma
+    n_steps = int(round(1.28 / dt))
+    return (*_SERVO, "--env-kwarg", f"control_dt={dt:g}", "--hyper", f"gamma={gamma:.4g}", "--hyper",
+            f"gae_lambda={lam:.3f}", "--hyper", f"n_steps={n_steps}")
+
+
+LEVERS: dict[str, Lever] = {
+    "a": Lever("servo, decisions every 20 ms, gamma 0.96, gae_lambda 0.8, n_steps 64 (the issue's lead, no clock)", _A),
+    "b-clock": Lever("a + phase_clock=gait (sin, cos of the optimal gait's clock in the observation)",
+                     (*_A, "--env-kwarg", "phase_clock=gait")),
+    "c-noortho": Lever("a + ortho_init=False (PyTorch's default init: the initial mean action varies with the "
+                       "state, off the zero-stroke saddle)",
+                       (*_A, "--hyper", f"policy_kwargs=dict(log_std_init=-3.5, ortho_init=False, {_NET})")),
+    "d-gsde": Lever("a + gSDE (use_sde, exploration matrix resampled every 4 decisions = 80 ms)",
+                    (*_A, "--noise", "gsde", "--hyper", "sde_sample_freq=4")),
+    "e-dt10": Lever("a with decisions every 10 ms (gamma, gae_lambda, n_steps translated to a's seconds)",
+                    _translated(0.01)),
+    "e-dt30": Lever("a with decisions every 30 ms (gamma, gae_lambda, n_steps translated to a's seconds)",
+                    _translated(0.03)),
+    "f-ep6": Lever("a + 6 s episodes (episode_seconds=6)", (*_A, "--env-kwarg", "episode_seconds=6")),
+    "g-ars": Lever("ARS (sb3-contrib, LinearPolicy; rl-zoo's Swimmer lr 0.02, delta_std 0.01, n_top = n_delta, "
+                   "but n_delta 8: the 16 candidates are one batched 16-body step) on a's interface, "
+                   "observations normalised", (*_SERVO, "--env-kwarg", "control_dt=0.02"), algo="ars",
+                   ars=dict(learning_rate=0.02, delta_std=0.01, n_delta=8, n_top=8, alive_bonus_offset=0)),
+    "g-ars-clock": Lever("g-ars + phase_clock=gait (a linear map of the clock is a harmonic gait)",
+                         (*_SERVO, "--env-kwarg", "control_dt=0.02", "--env-kwarg", "phase_clock=gait"), algo="ars",
+                         ars=dict(learning_rate=0.02, delta_std=0.01, n_delta=8, n_top=8, alive_bonus_offset=0)),
+    "g-crossq": Lever("CrossQ (sb3-contrib, baselines/crossq.yml servo entry) on a's interface, gamma 0.96",
+                      (*_A[:4], "--algo", "crossq", "--hyper", "gamma=0.96")),
+}
+
+
+# ------------------------------------------------------------------------------------------ running
+def _rel(p: Path) -> str:
+    """``p`` relative to the repository when inside it."""
+    try:
+        return str(Path(p).resolve().relative_to(REPO))
+    except ValueError:
+        return str(p)
+
+
+def run_dir(cfg: Config, lever: str, seed: int) -> Path:
+    """The run folder of ``lever`` / ``seed``."""
+    return cfg.runs / lever / f"seed{seed}"
+
+
+def train_command(cfg: Config, lever: str, seed: int, resume: bool = False) -> list[str]:
+    """The ``swimenv train`` command of a PPO / off-policy lever."""
+    lv = LEVERS[lever]
+    cmd = ["swimenv", "train", "--env", cfg.env_id, "--cost", cfg.cost, "--dynamics", cfg.dynamics, *lv.args,
+           "--timesteps", str(cfg.timesteps), "--seed", str(seed), "--no-progress",
+           "--out", _rel(run_dir(cfg, lever, seed))]
+    return cmd + (["--resume"] if resume else [])
+
+
+def _env_kwargs(cfg: Config, lever: Lever) -> dict:
+    """The env kwargs of a lever (ARS: from its ``--mode`` / ``--env-kwarg`` arguments)."""
+    from swimenv.commands.train import parse_kv
+
+    a = list(lever.args)
+    kw = {"cost": cfg.cost, "dynamics": cfg.dynamics}
+    if "--mode" in a:
+        kw["action_mode"] = a[a.index("--mode") + 1]
+    kw.update(parse_kv([a[i + 1] for i, x in enumerate(a) if x == "--env-kwarg"]))
+    return kw
+
+
+def _metrics_row(ev: dict, steps: int, wall: float) -> dict:
+    """One eval.csv row (the columns of ``swimenv train``'s)."""
+    def g(k):
+        v = ev.get(k)
+        return float("nan") if v is None else float(v)
+    return {"timesteps": steps, "wall_seconds": wall, "mean_reward": g("episode_reward"),
+            "std_reward": g("episode_reward_sd"), "mean_cost": g("mean_cost"), "v_x": g("v_x"),
+            "abs_v_y": g("abs_v_y"), "positive_power": g("positive_power"), "gait_frequency": g("gait_frequency"),
+            "success_rate": g("success_rate"), "diverged_rate": g("terminated_rate")}
+
+
+def evaluate_sb3(model, obs_rms, env_id: str, env_kwargs: dict, *, episodes: int, seed: int,
+                 transient: float) -> dict:
+    """Evaluate an in-memory SB3 model (deterministic) with swimenv's episode metrics.
+
+    :param obs_rms: the training's observation statistics (None: raw observations).
+    """
+    import numpy as np
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from swimenv.rl.evaluate import _core, episode_metrics, run_episodes, summarize
+    from swimenv.rl.records import make_venv
+
+    venv = make_venv(env_id, episodes, seed, env_kwargs)
+    raw_fn = None
+    if obs_rms is not None:
+        venv = VecNormalize(venv, training=False, norm_obs=True, norm_reward=False)
+        venv.obs_rms = obs_rms.copy()
+        raw_fn = venv.get_original_obs
+    venv.seed(seed)
+    core = _core(venv)
+    traces = run_episodes(model.policy, venv, raw_obs_fn=raw_fn, deterministic=True)
+    venv.close()
+    eps = [episode_metrics(tr, float(core.dt), float(core.cfg.target_speed), transient) for tr in traces]
+    out = summarize(eps)
+    out.update(env_id=env_id, env_kwargs=env_kwargs, transient=transient, control_dt=float(core.dt), seed=seed,
+               window=max(0.0, float(np.mean([e.length for e in eps])) - transient))
+    return out
+
+
+def _batched_ars():
+    """sb3-contrib's ARS with its synchronous candidate evaluation batched: the env has one body per
+    candidate (n_envs = 2 n_delta), each body runs its candidate's first episode, and the episode's
+    return is the candidate's (``n_eval_episodes`` = 1). The update, the policy and the observation
+    filter are sb3-contrib's; only the loop over candidates becomes one vector step (as its
+    AsyncEval, without processes)."""
+    import numpy as np
+    import torch as th
+    from sb3_contrib import ARS
+
+    class BatchedARS(ARS):
+        def evaluate_candidates(self, candidate_weights, callback, async_eval):
+            env = self.env
+            n = env.num_envs
+            if n != self.pop_size:
+                raise ValueError(f"BatchedARS needs one body per candidate: n_envs {n} != 2 n_delta {self.pop_size}")
+            params = list(self.policy.parameters())
+            act_dim, obs_dim = self.action_space.shape[0], self.observation_space.shape[0]
+            if len(params) != 1 or params[0].shape != (act_dim, obs_dim):
+                raise ValueError("BatchedARS evaluates the LinearPolicy (one bias-free weight matrix) only")
+            w = candidate_weights.detach().cpu().numpy().reshape(n, act_dim, obs_dim)
+            low, high = self.action_space.low, self.action_space.high
+            self.ep_info_buffer = []
+            callback.on_rollout_start()
+            obs = env.reset()
+            done = np.zeros(n, dtype=bool)
+            ret, length = np.zeros(n), np.zeros(n, dtype=int)
+            while not done.all():
+                act = np.clip(np.einsum("kao,ko->ka", w, obs), low, high)  # LinearPolicy: clip(W obs)
+                obs, rew, dones, _ = env.step(act)
+                live = ~done
+                ret[live] += rew[live]
+                length[live] += 1
+                self.num_timesteps += int(live.sum())
+                callback.on_step()
+                done |= np.asarray(dones, dtype=bool)
+            for i in range(n):
+                self._mimic_monitor_wrapper([float(ret[i])], [int(length[i])])
+            mon = getattr(self, "monitor_csv", None)  # SB3 Monitor's format: '#' line, r,l,t
+            if mon is not None:
+                new = not mon.exists()
+                with mon.open("a") as f:
+                    if new:
+                        f.write('#{"t_start": 0}\nr,l,t\n')
+                    f.writelines(f"{ret[i]:.6g},{length[i]},0\n" for i in range(n))
+            callback.on_rollout_end()
+            return th.as_tensor(ret + self.alive_bonus_offset * length, dtype=th.float32, device=self.device)
+
+    return BatchedARS
+
+
+def train_ars(cfg: Config, lever: str, seed: int, log=print) -> dict:
+    """Train (or resume) an ARS lever: checkpoints every 50k steps, eval.csv every 20k, model.zip.
+
+    :returns: the result.json record.
+    """
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from swimenv.rl.records import make_venv, write_json_atomic
+
+    torch.set_num_threads(1)
+    lv = LEVERS[lever]
+    out = run_dir(cfg, lever, seed)
+    out.mkdir(parents=True, exist_ok=True)
+    kw = _env_kwargs(cfg, lv)
+    hp = dict(lv.ars)
+    n_envs = 2 * int(hp["n_delta"])  # one body per candidate (BatchedARS)
+    info = {"env_id": cfg.env_id, "algo": "ars", "mode": kw.get("action_mode"), "seed": seed, "env_kwargs": kw,
+            "hyperparams": {**lv.ars, "policy": "LinearPolicy", "normalize": {"norm_obs": True, "norm_reward": False},
+                            "n_timesteps": cfg.timesteps},
+            "eval_freq": 20_000, "n_eval_episodes": 4, "transient": cfg.transient}
+    res_path = out / "result.json"
+    if res_path.exists():
+        return json.loads(res_path.read_text())
+    ck_dir = out / "checkpoints"
+    cks = sorted(ck_dir.glob("ars_*.zip"), key=lambda p: int(p.stem.split("_")[1])) if ck_dir.is_dir() else []
+    venv = make_venv(cfg.env_id, n_envs, seed, kw)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=False)
+    wall_before = 0.0
+    if cks:
+        ck = cks[-1]
+        log(f"{out}: resuming from {ck.name}")
+        venv = VecNormalize.load(str(ck.with_suffix(".vecnormalize.pkl")), venv.venv)
+        model = _batched_ars().load(str(ck), env=venv, device="cpu")
+        state = json.loads(ck.with_suffix(".json").read_text())
+        wall_before = float(state["wall_seconds"])
+        rows = [r for r in _read_csv(out / "eval.csv") if r["timesteps"] <= model.num_timesteps]
+    else:
+        (out / "run.json").write_text(json.dumps(info, indent=1))
+        model = _batched_ars()("LinearPolicy", venv, seed=seed, device="cpu", verbose=0, **hp)
+        rows = []
+    _write_csv(out / "eval.csv", rows)
+    (out / "monitor").mkdir(exist_ok=True)
+    model.monitor_csv = out / "monitor" / f"{len(cks)}.monitor.csv"  # one file per session (cut at no step)
+    if model.monitor_csv.exists():
+        model.monitor_csv.unlink()
+    t0 = time.perf_counter()
+    start_steps = int(model.num_timesteps)
+    marks = {"eval": (start_steps // 20_000 + 1) * 20_000, "save": (start_steps // 50_000 + 1) * 50_000}
+
+    class Cb(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:  # after each ARS update (the candidates' episodes)
+            n = int(self.model.num_timesteps)
+            wall = wall_before + time.perf_counter() - t0
+            if n >= marks["eval"]:
+                ev = evaluate_sb3(self.model, venv.obs_rms, cfg.env_id, kw, episodes=4, seed=0,
+                                  transient=cfg.transient)
+                rows.append(_metrics_row(ev, n, wall))
+                _write_csv(out / "eval.csv", rows)
+                marks["eval"] = (n // 20_000 + 1) * 20_000
+            if n >= marks["save"]:
+                ck_dir.mkdir(exist_ok=True)
+                p = ck_dir / f"ars_{n}.zip"
+                venv.save(str(p.with_suffix(".vecnormalize.pkl")))
+                write_json_atomic(p.with_suffix(".json"), {"timesteps": n, "wall_seconds": wall})
+                self.model.save(str(p))
+                marks["save"] = (n // 50_000 + 1) * 50_000
+
+    remaining = cfg.timesteps - start_steps
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=Cb(), reset_num_timesteps=not cks, progress_bar=False)
+    seconds = time.perf_counter() - t0
+    venv.save(str(out / "model.vecnormalize.pkl"))
+    model.save(str(out / "model.zip"))
+    session = int(model.num_timesteps) - start_steps
+    res = {"out_dir": ".", "model_path": "model.zip", "num_timesteps": int(model.num_timesteps),
+           "session_timesteps": session, "seconds": seconds, "total_seconds": wall_before + seconds,
+           "steps_per_second": session / seconds if seconds > 0 and session > 0 else float("nan"),
+           "resumed": bool(cks)}
+    write_json_atomic(res_path, res)
+    return res
+
+
+def final_evaluation(cfg: Config, lever: str, seed: int) -> dict:
+    """The protocol's evaluation of a finished run, written to its evaluation.json."""
+    from swimenv.rl.records import write_json_atomic
+
+    out = run_dir(cfg, lever, seed)
+    path = out / "evaluation.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    over = {"episode_seconds": cfg.eval_episode_seconds}
+    if LEVERS[lever].algo == "ars":
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        from swimenv.rl.records import make_venv
+
+        kw = {**_env_kwargs(cfg, LEVERS[lever]), **over}
+        model = _batched_ars().load(str(out / "model.zip"), device="cpu")
+        vn = VecNormalize.load(str(out / "model.vecnormalize.pkl"), make_venv(cfg.env_id, 1, 0, kw))
+        ev = evaluate_sb3(model, vn.obs_rms, cfg.env_id, kw, episodes=cfg.eval_episodes, seed=cfg.eval_seed,
+                          transient=cfg.transient)
+        ev["policy"] = _rel(out)
+    else:
+        from swimenv.rl.evaluate import evaluate_policy_spec
+
+        ev = evaluate_policy_spec(str(out), episodes=cfg.eval_episodes, seed=cfg.eval_seed, env_overrides=over,
+                                  transient=cfg.transient)
+        ev["policy"] = _rel(out)
+    ev = {k: v for k, v in ev.items() if k != "traces"}
+    write_json_atomic(path, ev)
+    return ev
+
+
+def run_one(cfg: Config, lever: str, seed: int) -> int:
+    """Train (resuming if the folder holds a run) and evaluate one lever / seed; 0 on success."""
+    lv = LEVERS[lever]
+    out = run_dir(cfg, lever, seed)
+    if lv.algo == "ars":
+        train_ars(cfg, lever, seed)
+    else:
+        cmd = train_command(cfg, lever, seed, resume=(out / "run.json").exists())
+        print("+", " ".join(cmd), flush=True)
+        rc = subprocess.call(cmd, cwd=REPO)
+        if rc != 0:
+            print(f"{lever} seed {seed}: swimenv train exited {rc}", file=sys.stderr)
+            return rc
+    ev = final_evaluation(cfg, lever, seed)
+    print(f"{lever} seed {seed}: v_x {1e3 * ev['v_x']:.1f} mm/s, cost {1e3 * ev['mean_cost']:.3f} mW, "
+          f"ended early {ev['terminated_rate']:.2f}", flush=True)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------ report
+def _read_csv(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    with path.open() as f:
+        return [{k: (int(float(v)) if k == "timesteps" else float(v)) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    cols = ["timesteps", "wall_seconds", "mean_reward", "std_reward", "mean_cost", "v_x", "abs_v_y",
+            "positive_power", "gait_frequency", "success_rate", "diverged_rate"]
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, float("nan")) for k in cols})
+    os.replace(tmp, path)
+
+
+def _training_ended_early(out: Path, last_share: float = 0.2) -> float | None:
+    """Share of the training episodes in the last ``last_share`` of the run that ended before the
+    episode's length (monitor logs; None without them)."""
+    files = sorted((out / "monitor").glob("*.monitor.csv")) if (out / "monitor").is_dir() else []
+    lens: list[int] = []
+    for f in files:
+        with f.open() as fh:
+            next(fh)
+            lens += [int(r["l"]) for r in csv.DictReader(fh)]
+    if not lens:
+        return None
+    full = max(lens)
+    tail = lens[int(len(lens) * (1 - last_share)):]
+    return sum(1 for n in tail if n < full) / len(tail)
+
+
+def _curve_trend(rows: list[dict]) -> float | None:
+    """Speed gain toward the target over the last three evaluations vs the three before (mm/s,
+    positive = still improving)."""
+    v = [-1e3 * r["v_x"] for r in rows if math.isfinite(r["v_x"])]
+    if len(v) < 6:
+        return None
+    return sum(v[-3:]) / 3 - sum(v[-6:-3]) / 3
+
+
+def _msd(xs: list[float]) -> tuple[float, float]:
+    xs = [x for x in xs if x is not None and math.isfinite(x)]
+    if not xs:
+        return float("nan"), float("nan")
+    m = sum(xs) / len(xs)
+    return m, math.sqrt(sum((x - m) ** 2 for x in xs) / len(xs))
+
+
+def collect(cfg: Config) -> list[dict]:
+    """One row per lever with at least one evaluated run."""
+    rows = []
+    for lever, lv in LEVERS.items():
+        seeds = []
+        for d in sorted((cfg.runs / lever).glob("seed*")) if (cfg.runs / lever).is_dir() else []:
+            ev_p, res_p = d / "evaluation.json", d / "result.json"
+            if not (ev_p.exists() and res_p.exists()):
+                continue
+            ev, res, curve = json.loads(ev_p.read_text()), json.loads(res_p.read_text()), _read_csv(d / "eval.csv")
+            best = min(curve, key=lambda r: r["v_x"]) if curve else None
+            at = [r for r in curve if r["timesteps"] <= cfg.compare_at]
+            seeds.append({"seed": int(d.name[4:]), "v_x": ev["v_x"], "v_x_sd": ev.get("v_x_sd"),
+                          "mean_cost": ev["mean_cost"], "terminated_rate": ev["terminated_rate"],
+                          "success_rate": ev["success_rate"], "gait_frequency": ev.get("gait_frequency"),
+                          "train_ended_early": _training_ended_early(d), "steps": res["num_timesteps"],
+                          "steps_per_second": res["num_timesteps"] / res["total_seconds"],
+                          "minutes": res["total_seconds"] / 60, "curve_last_gain_mm_s": _curve_trend(curve),
+                          "curve_best_v_x": best["v_x"] if best else None,
+                          "curve_best_at": best["timesteps"] if best else None,
+                          "curve_last_v_x": curve[-1]["v_x"] if curve else None,
+                          "curve_v_x_at_compare": at[-1]["v_x"] if at else None,
+                          "curve_cost_at_compare": at[-1]["mean_cost"] if at else None})
+        if not seeds:
+            continue
+        vm, vs = _msd([s["v_x"] for s in seeds])
+        cm, cs = _msd([s["mean_cost"] for s in seeds])
+        rows.append({"lever": lever, "about": lv.about, "algo": lv.algo, "n_seeds": len(seeds),
+                     "v_x": vm, "v_x_sd": vs, "v_x_min": min(s["v_x"] for s in seeds),
+                     "v_x_max": max(s["v_x"] for s in seeds), "mean_cost": cm, "mean_cost_sd": cs,
+                     "cost_over_optimum": cm / cfg.optimum_cost,
+                     "terminated_rate": _msd([s["terminated_rate"] for s in seeds])[0],
+                     "train_ended_early": _msd([s["train_ended_early"] for s in seeds])[0],
+                     "steps_per_second": _msd([s["steps_per_second"] for s in seeds])[0],
+                     "minutes": _msd([s["minutes"] for s in seeds])[0],
+                     "command": " ".join(["python", "benchmarks/rl_screening.py", "--lever", lever, "--seed", "S"]),
+                     "train_command": (" ".join(train_command(cfg, lever, 0)).replace("seed0", "seedS")
+                                       .replace("--seed 0", "--seed S") if lv.algo != "ars" else None),
+                     "seeds": seeds})
+    return rows
+
+
+def _fmt(x, scale=1.0, nd=1):
+    return "–" if x is None or not math.isfinite(x) else f"{scale * x:.{nd}f}"
+
+
+def write_table(cfg: Config, rows: list[dict]) -> str:
+    """The Markdown table (and the JSON) of the screening."""
+    from swimenv.rl.records import write_json_atomic
+
+    md = [f"| lever | seeds | steps | v_x (mm/s), mean ± sd [seeds] | cost (mW) | cost / 0.653 mW "
+          f"| ended early (eval / train) | curve at {cfg.compare_at // 1000}k: v_x (mm/s), cost / opt. "
+          "| best curve v_x (mm/s) at steps | last-3 vs prior-3 curve gain (mm/s) | steps/s | min |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        per = ", ".join(_fmt(s["v_x"], 1e3) for s in r["seeds"])
+        best = "; ".join(f"{_fmt(s['curve_best_v_x'], 1e3)} at {s['curve_best_at'] // 1000}k" if s["curve_best_at"]
+                         else "–" for s in r["seeds"])
+        gain = ", ".join(_fmt(s["curve_last_gain_mm_s"]) for s in r["seeds"])
+        steps = ", ".join(f"{s['steps'] // 1000}k" for s in r["seeds"])
+        at = "; ".join(f"{_fmt(s['curve_v_x_at_compare'], 1e3)}, "
+                       f"{_fmt((s['curve_cost_at_compare'] or math.nan) / cfg.optimum_cost, 1, 2)}" for s in r["seeds"])
+        md.append(f"| {r['lever']} | {r['n_seeds']} | {steps} | {_fmt(r['v_x'], 1e3)} ± {_fmt(r['v_x_sd'], 1e3)} [{per}] "
+                  f"| {_fmt(r['mean_cost'], 1e3, 3)} | {_fmt(r['cost_over_optimum'], 1, 2)} "
+                  f"| {_fmt(r['terminated_rate'], 1, 2)} / {_fmt(r['train_ended_early'], 1, 2)} | {at} | {best} | {gain} "
+                  f"| {r['steps_per_second']:.0f} | {r['minutes']:.1f} |")
+    text = "\n".join(md) + "\n"
+    head = (f"# RL screening (issue 20, item 1)\n\nProtocol: {cfg.env_id}, {cfg.dynamics} dynamics, {cfg.cost} cost, "
+            f"{cfg.timesteps // 1000}k env steps per run; final policy evaluated deterministically on "
+            f"{cfg.eval_episodes} episodes of {cfg.eval_episode_seconds:g} s (seeds {cfg.eval_seed}-"
+            f"{cfg.eval_seed + cfg.eval_episodes - 1}), metrics after {cfg.transient:g} s. Yardstick: the K = 1 "
+            f"optimum, {1e3 * cfg.optimum_cost:.3f} mW at {1e3 * cfg.target_speed:.0f} mm/s.\n"
+            f"Made by `python benchmarks/rl_screening.py --report`.\n\n")
+    levers = "\n".join(f"* **{r['lever']}**: {r['about']}" for r in rows)
+    cfg.results.parent.mkdir(parents=True, exist_ok=True)
+    cfg.results.with_suffix(".md").write_text(head + text + "\n" + levers + "\n")
+    write_json_atomic(cfg.results.with_suffix(".json"),
+                      {"protocol": {k: (_rel(v) if isinstance(v, Path) else v)
+                                    for k, v in cfg.__dict__.items()}, "rows": rows})
+    return text
+
+
+def draw_figure(cfg: Config, rows: list[dict]) -> None:
+    """Speed and cost against steps (the training's evaluations), one colour per lever."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_v, ax_c) = plt.subplots(1, 2, figsize=(12, 4.6))
+    cmap = plt.get_cmap("tab10")
+    for i, r in enumerate(rows):
+        for s in r["seeds"]:
+            curve = _read_csv(run_dir(cfg, r["lever"], s["seed"]) / "eval.csv")
+            if not curve:
+                continue
+            x = [c["timesteps"] / 1e3 for c in curve]
+            kw = dict(color=cmap(i % 10), lw=1.6 if s["seed"] == 0 else 0.8, alpha=1.0 if s["seed"] == 0 else 0.6,
+                      label=r["lever"] if s["seed"] == r["seeds"][0]["seed"] else None)
+            ax_v.plot(x, [1e3 * c["v_x"] for c in curve], **kw)
+            ax_c.plot(x, [1e3 * c["mean_cost"] for c in curve], **kw)
+    ax_v.axhline(1e3 * cfg.target_speed, color="k", ls="--", lw=1, label="target -100 mm/s")
+    ax_c.axhline(1e3 * cfg.optimum_cost, color="k", ls="--", lw=1, label="K = 1 optimum 0.653 mW")
+    ax_v.set(xlabel="env steps (k)", ylabel="v_x (mm/s)", title="speed (training evaluations, 4 x 2 s episodes)")
+    ax_c.set(xlabel="env steps (k)", ylabel="mean power (mW)", title="cost", yscale="log")
+    ax_v.legend(fontsize=7, ncol=2)
+    ax_c.legend(fontsize=7, ncol=2)
+    fig.suptitle("RL screening, nonlinear Jellyfish, power: thick = seed 0, thin = seeds 1, 2")
+    fig.tight_layout()
+    cfg.figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(cfg.figure, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--lever", choices=list(LEVERS), help="train and evaluate one lever")
+    p.add_argument("--seed", type=int, default=0, help="the run's seed (default 0)")
+    p.add_argument("--timesteps", type=int, default=Config.timesteps, help="env-step budget of a run")
+    p.add_argument("--report", action="store_true", help="collect the evaluated runs: table and figure")
+    p.add_argument("--list", action="store_true", help="print the levers and their commands")
+    p.add_argument("--runs", type=Path, default=Config.runs, help="the runs' root folder")
+    a = p.parse_args(argv)
+    if a.timesteps < 1:
+        print(f"rl_screening: --timesteps must be >= 1, got {a.timesteps}", file=sys.stderr)
+        return 2
+    if a.seed < 0:
+        print(f"rl_screening: --seed must be >= 0, got {a.seed}", file=sys.stderr)
+        return 2
+    cfg = Config(timesteps=a.timesteps, runs=a.runs.resolve())
+    if a.list:
+        for k, lv in LEVERS.items():
+            print(f"{k}: {lv.about}\n   " + (" ".join(train_command(cfg, k, a.seed)) if lv.algo != "ars"
+                                           else f"(ARS, trained by this script: {lv.ars})"))
+        return 0
+    if a.report:
+        rows = collect(cfg)
+        print(write_table(cfg, rows))
+        draw_figure(cfg, rows)
+        return 0
+    if a.lever is None:
+        print("rl_screening: give --lever NAME, --report or --list", file=sys.stderr)
+        return 2
+    return run_one(cfg, a.lever, a.seed)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

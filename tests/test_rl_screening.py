@@ -1,0 +1,103 @@
+"""benchmarks/rl_screening.py: the lever table, the translated horizons, the batched ARS evaluation
+(against sb3-contrib's own per-candidate policy), the CLI's errors and the report's curve reading."""
+
+from __future__ import annotations
+
+import importlib.util
+from collections import deque
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def scr():
+    spec = importlib.util.spec_from_file_location("rl_screening", ROOT / "benchmarks" / "rl_screening.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["rl_screening"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _hyper(args: tuple[str, ...]) -> dict:
+    return dict(args[i + 1].split("=", 1) for i, a in enumerate(args) if a in ("--hyper", "--env-kwarg"))
+
+
+def test_lead_is_the_issue_command(scr):
+    """Lever a is issue 20's command: servo, control_dt 0.02, gamma 0.96, gae_lambda 0.8, n_steps 64."""
+    cmd = scr.train_command(scr.Config(), "a", 0)
+    h = _hyper(tuple(cmd))
+    assert h == {"control_dt": "0.02", "gamma": "0.96", "gae_lambda": "0.8", "n_steps": "64"}
+    assert cmd[cmd.index("--mode") + 1] == "servo"
+    assert cmd[cmd.index("--dynamics") + 1] == "nonlinear" and cmd[cmd.index("--cost") + 1] == "power"
+    assert cmd[-1] == "experiments/runs/screening-v2/a/seed0"
+
+
+@pytest.mark.parametrize("lever,dt", [("e-dt10", 0.01), ("e-dt30", 0.03)])
+def test_translated_horizons(scr, lever, dt):
+    """The control-period levers keep a's horizons in seconds: 1/(1-gamma) dt = 0.5 s,
+    1/(1-gamma lambda) dt = 0.0862 s (a: 4.31 steps of 20 ms), rollout n_steps dt = 1.28 s."""
+    h = _hyper(scr.LEVERS[lever].args)
+    g, lam, n = float(h["gamma"]), float(h["gae_lambda"]), int(h["n_steps"])
+    assert float(h["control_dt"]) == dt
+    assert dt / (1 - g) == pytest.approx(0.5, rel=1e-3)
+    a_adv = 0.02 / (1 - 0.96 * 0.8)
+    assert dt / (1 - g * lam) == pytest.approx(a_adv, rel=5e-3)  # lambda rounded to 3 digits
+    assert n * dt == pytest.approx(1.28, abs=dt / 2)
+
+
+def test_batched_ars_matches_per_candidate_policy(scr):
+    """BatchedARS's one-body-per-candidate returns equal those of sb3-contrib's LinearPolicy loaded
+    with each candidate and run alone on the same seeded episode (Pendulum, 200 steps, no early end)."""
+    import gymnasium as gym
+    import torch as th
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    class Nop(BaseCallback):
+        def _on_step(self):
+            return True
+
+    n_delta = 3
+    venv = DummyVecEnv([lambda: gym.make("Pendulum-v1") for _ in range(2 * n_delta)])
+    model = scr._batched_ars()("LinearPolicy", venv, n_delta=n_delta, seed=0, device="cpu")
+    rng = np.random.default_rng(1)
+    w0 = model.policy.parameters_to_vector()
+    cands = th.as_tensor(rng.normal(0, 0.5, (2 * n_delta, w0.size)), dtype=th.float32)
+    model.ep_success_buffer = deque(maxlen=100)  # set by learn()'s setup, which this test skips
+    cb = Nop()
+    cb.init_callback(model)
+    venv.seed(123)
+    ret = model.evaluate_candidates(cands, cb, None).numpy()
+    assert model.num_timesteps == 2 * n_delta * 200
+    for i in range(2 * n_delta):
+        pol = model.policy
+        pol.load_from_vector(cands[i].numpy())
+        env = gym.make("Pendulum-v1")
+        obs, _ = env.reset(seed=123 + i)
+        total, done = 0.0, False
+        while not done:
+            act, _ = pol.predict(obs[None], deterministic=True)
+            obs, r, term, trunc, _ = env.step(act[0])
+            total += r
+            done = term or trunc
+        assert ret[i] == pytest.approx(total, rel=1e-5)
+    assert np.ptp(ret) > 1.0  # the candidates differ, so the check is not vacuous
+
+
+def test_curve_trend(scr):
+    """Gain toward the target (mm/s): mean of the last 3 evaluations' -v_x minus the 3 before."""
+    rows = [{"v_x": v} for v in (-0.01, -0.02, -0.03, -0.04, -0.05, -0.06)]
+    assert scr._curve_trend(rows) == pytest.approx(30.0)
+    assert scr._curve_trend(rows[:5]) is None
+
+
+@pytest.mark.parametrize("argv", [["--timesteps", "0", "--lever", "a"], ["--seed", "-1", "--lever", "a"], []])
+def test_cli_errors(scr, argv, capsys):
+    assert scr.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rl_screening:")
