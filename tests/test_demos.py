@@ -63,4 +63,4 @@ def test_existing_dataset_and_bad_input_are_refused(demos, capsys):
         record_demos("swimenv/Jellyfish-v0", 1, out, gait="best")
     assert main(["demos", "--env", "CartPole-v1", "--episodes", "1", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "env_id" in err[0]
+    assert len(err) == 1 and "--env" in err[0] and "swimenv id" in err[0]

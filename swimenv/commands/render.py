@@ -8,6 +8,8 @@ import json
 import numpy as np
 
 NAME = "render"
+MAX_SECONDS = 60.0  # simulated; ~60k control steps of the single env, about a minute
+MAX_FRAMES = 5000
 HELP = ("Run one episode of a swimmer env under a policy (random, zero or the optimal-gait expert) and "
         "write it as an animated GIF: the chain, its centre-of-mass trail and the target direction.")
 
@@ -17,13 +19,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", choices=["random", "zero", "expert", "expert-matched"], default="expert",
                    help="who acts: uniform random actions, zero action, or the tracking expert (swimenv.expert)")
     p.add_argument("--out", default="swimmer.gif", metavar="FILE.gif", help="output GIF")
-    p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds (> 0)")
+    p.add_argument("--seconds", type=float, default=1.0, help=f"simulated seconds, in (0, {MAX_SECONDS:g}]")
     p.add_argument("--cost", default=None, help="Table I cost of the env (default: the env's, power)")
     p.add_argument("--dynamics", choices=["nonlinear", "bilinear"], default=None)
     p.add_argument("--action-mode", choices=["torque", "servo"], default=None)
-    p.add_argument("--fps", type=float, default=25.0, help="frames per second of the GIF")
+    p.add_argument("--fps", type=float, default=25.0, help="frames per second of the GIF, in (0, 100]")
     p.add_argument("--slowdown", type=float, default=4.0,
-                   help="playback slow-down: the GIF shows seconds * slowdown of playback")
+                   help="playback slow-down, in (0, 1000]: the GIF shows seconds * slowdown of playback "
+                        f"(seconds x fps x slowdown <= {MAX_FRAMES} frames)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--size", default="480x360", help="frame size WxH in pixels")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
@@ -33,12 +36,12 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import swimenv  # noqa: F401  (registers ids)
+    from swimenv.commands._checks import float_in, swimenv_env_id, writable_file
     from swimenv.envs.render import SwimmerRenderer, save_gif
 
-    if not (np.isfinite(args.seconds) and args.seconds > 0):
-        raise ValueError(f"--seconds must be > 0, got {args.seconds}")
-    if not (args.fps > 0 and args.slowdown > 0):
-        raise ValueError("--fps and --slowdown must be > 0")
+    float_in("--seconds", args.seconds, 0.0, MAX_SECONDS, lo_open=True, unit="s")
+    float_in("--fps", args.fps, 0.0, 100.0, lo_open=True)
+    float_in("--slowdown", args.slowdown, 0.0, 1000.0, lo_open=True)
     try:
         w, h = (int(x) for x in args.size.lower().split("x"))
     except ValueError:
@@ -47,14 +50,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--size must be WxH with 16 <= W, H <= 4096 pixels, got {args.size!r}")
     if not str(args.out).lower().endswith(".gif"):
         raise ValueError(f"--out must be a .gif file (an animation), got {args.out!r}")
-    if not (np.isfinite(args.fps) and np.isfinite(args.slowdown)):
-        raise ValueError("--fps and --slowdown must be finite")
-    if args.seconds * args.fps * args.slowdown > 5000:
+    if args.seconds * args.fps * args.slowdown > MAX_FRAMES:
         raise ValueError(f"--seconds x --fps x --slowdown = {args.seconds * args.fps * args.slowdown:.3g} frames; "
-                         "at most 5000 fit in a GIF (shorten --seconds or lower --fps)")
-    if args.env not in gym.registry:
-        known = ", ".join(k for k in gym.registry if k.startswith("swimenv/"))
-        raise ValueError(f"unknown env id {args.env!r} (swimenv ids: {known})")
+                         f"at most {MAX_FRAMES} fit in a GIF (shorten --seconds or lower --fps)")
+    swimenv_env_id(args.env)
+    writable_file(args.out, "--out")
     kw = {"episode_seconds": args.seconds}
     for key, val in (("cost", args.cost), ("dynamics", args.dynamics), ("action_mode", args.action_mode)):
         if val is not None:
