@@ -43,10 +43,15 @@ import yaml
 from swimenv.rl.config import default_config_path
 from swimenv.rl.registry import TUNE_MODES
 
-__all__ = ["TuneResult", "tune", "best_entry", "TUNE_MODES"]
+__all__ = ["TuneResult", "tune", "best_entry", "prepare_study", "train_command", "TUNE_MODES", "TUNE_BOUNDS"]
 
 MIN_BATCH = 64  # smallest PPO minibatch a trial may use (module docstring)
 WORKER_ID = f"{socket.gethostname()}:{os.getpid()}"
+SQLITE_TIMEOUT = 60  # s that an SQLite worker waits for another's lock (_storage_url)
+# Size bounds (stated in `swimenv tune --help`): trials, steps per trial and the DummyVecEnv of
+# single envs that rl-zoo builds keep one worker within memory and a known time.
+TUNE_BOUNDS = {"trials": (1, 1000), "timesteps": (1, 10_000_000), "n_jobs": (1, 8), "n_evaluations": (1, 100),
+               "eval_episodes": (1, 100), "n_startup_trials": (0, 1000), "n_envs": (1, 64)}
 
 
 @dataclass(frozen=True)
@@ -76,13 +81,20 @@ class TuneResult:
 
 def _raw_entry(config: Path, env_id: str, mode: str, cost: str | None) -> tuple[str, dict]:
     """The raw YAML entry (anchors merged) that :func:`load_hyperparams` would use."""
-    with open(config) as f:
-        data = yaml.safe_load(f)
+    try:
+        with open(config) as f:
+            data = yaml.safe_load(f)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{config}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{config}: not a text (YAML) file") from None
     if not isinstance(data, dict):
         raise ValueError(f"{config}: not an rl-zoo hyperparameter file (expected a mapping of env ids)")
     keys = ([f"{env_id}:{mode}:{cost}"] if cost else []) + [f"{env_id}:{mode}", env_id]
     for key in keys:
         if key in data:
+            if not isinstance(data[key], dict):
+                raise ValueError(f"{config}: entry {key!r} is not a mapping of hyperparameters")
             return key, dict(data[key])
     raise ValueError(f"{config} has no entry for {env_id} (looked up {', '.join(keys)})")
 
@@ -151,11 +163,88 @@ def _patched_sampler(algo: str, log_std: float | None, n_envs: int):
 
 
 def _storage_url(storage: str) -> str:
-    """rl-zoo takes SQLAlchemy URLs and JournalStorage paths ending in ``.log``."""
-    if storage.endswith(".log") or "://" in storage:
+    """rl-zoo takes SQLAlchemy URLs and JournalStorage paths ending in ``.log``.
+
+    The URL's scheme must name an SQLAlchemy dialect that is installed (``bogus://x`` raised
+    SQLAlchemy's NoSuchModuleError from inside rl-zoo after the env was built). An SQLite URL gets a
+    60 s lock timeout (``?timeout=60``, pysqlite's connect argument) unless it sets one: workers that
+    share the file wait for each other's writes instead of failing on "database is locked".
+    """
+    if not isinstance(storage, str) or not storage:
+        raise ValueError(f"storage must be a non-empty string, got {storage!r}")
+    if storage.endswith(".log"):
         return storage
-    raise ValueError(f"storage must be an SQLAlchemy URL (sqlite:///tune.db, postgresql://user@host/db) or a "
-                     f"JournalStorage file ending in .log, got {storage!r}")
+    if "://" not in storage:
+        raise ValueError(f"storage must be an SQLAlchemy URL (sqlite:///tune.db, postgresql://user@host/db) or a "
+                         f"JournalStorage file ending in .log, got {storage!r}")
+    import sqlalchemy.exc
+    from sqlalchemy.engine import make_url
+
+    try:
+        url = make_url(storage)
+        url.get_dialect()
+    except sqlalchemy.exc.ArgumentError:
+        raise ValueError(f"storage {storage!r} is not an SQLAlchemy URL (e.g. sqlite:///tune.db)") from None
+    except sqlalchemy.exc.NoSuchModuleError:
+        raise ValueError(f"storage {storage!r}: unknown database scheme {url.drivername!r} (use sqlite:///FILE.db, "
+                         "postgresql://..., mysql://... or a JournalStorage FILE.log)") from None
+    if url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
+        folder = Path(url.database).expanduser().resolve().parent
+        if not folder.is_dir():
+            raise ValueError(f"storage {storage!r}: the folder {folder} does not exist")
+        if "timeout" not in url.query:
+            storage = url.update_query_dict({"timeout": str(SQLITE_TIMEOUT)}).render_as_string(hide_password=False)
+    return storage
+
+
+def prepare_study(url: str, study: str, *, attempts: int = 10) -> None:
+    """Create the storage's schema and the study (``load_if_exists=True``) before rl-zoo opens it.
+
+    Two workers started at once on a fresh SQLite file both ran ``RDBStorage``'s schema creation
+    and one died on it ("table ... already exists" / a UNIQUE constraint on the version table,
+    optuna issues #1092, #4621). Here each worker retries the creation with a random back-off: the
+    first creates the tables and the study, the others then find and load them. Optuna's
+    JournalStorage (``.log``) locks its file itself and needs none of this.
+
+    :param url: a checked storage URL (:func:`_storage_url`).
+    :param study: the study name; :param attempts: tries before the error is raised.
+    """
+    if url.endswith(".log"):
+        return
+    import random
+    import time
+
+    import optuna
+    import sqlalchemy.exc
+
+    last: Exception | None = None
+    for i in range(attempts):
+        try:
+            storage = optuna.storages.RDBStorage(url)
+            # rl-zoo creates its study with direction="maximize" (the evaluation reward)
+            optuna.create_study(study_name=study, storage=storage, direction="maximize", load_if_exists=True)
+            storage.remove_session()
+            storage.engine.dispose()
+            return
+        except (sqlalchemy.exc.OperationalError, sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError,
+                optuna.exceptions.DuplicatedStudyError) as exc:
+            last = exc
+            time.sleep(0.1 + 0.4 * random.random() * (i + 1))
+        except ImportError as exc:  # the dialect's driver (psycopg2, pymysql ...) is not installed
+            raise ValueError(f"storage {url!r}: its database driver is not installed ({exc})") from None
+    msg = str(last).splitlines()[0] if last is not None else ""
+    raise ValueError(f"storage {url!r}: cannot create study {study!r} after {attempts} tries ({msg[:200]})")
+
+
+def train_command(env_id: str, mode: str, cost: str, algo: str, config: str | os.PathLike) -> str:
+    """The ``swimenv train`` command that uses a written entry: the entry is keyed
+    ``<id>:<mode>:<cost>``, so train needs --env, --mode and --cost to find it (without --cost it
+    looked up ``<id>:<mode>`` and failed), and --algo for the algorithm the entry was tuned for."""
+    import shlex
+
+    study = f"{env_id.split('/')[-1]}-{mode}-{cost}-{algo}"
+    return (f"swimenv train --env {shlex.quote(env_id)} --mode {mode} --cost {cost} --algo {algo} "
+            f"--config {shlex.quote(str(config))} --out runs/{study}")
 
 
 def tune(env_id: str, *, cost: str | None = None, mode: str = "torque", algo: str = "ppo", trials: int = 10,
@@ -190,18 +279,28 @@ def tune(env_id: str, *, cost: str | None = None, mode: str = "torque", algo: st
     if mode not in TUNE_MODES:
         raise ValueError(f"mode must be one of {TUNE_MODES} for tuning (residual needs the native vector env, "
                          f"which rl-zoo's optimiser does not build), got {mode!r}")
-    for name, val, lo in (("trials", trials, 1), ("timesteps", timesteps, 1), ("n_jobs", n_jobs, 1),
-                          ("n_evaluations", n_evaluations, 1), ("eval_episodes", eval_episodes, 1),
-                          ("n_startup_trials", n_startup_trials, 0)):
-        if isinstance(val, bool) or not isinstance(val, int) or val < lo:
-            raise ValueError(f"{name} must be an integer >= {lo}, got {val!r}")
+    for name, val in (("trials", trials), ("timesteps", timesteps), ("n_jobs", n_jobs),
+                      ("n_evaluations", n_evaluations), ("eval_episodes", eval_episodes),
+                      ("n_startup_trials", n_startup_trials)):
+        lo, hi = TUNE_BOUNDS[name]
+        if isinstance(val, bool) or not isinstance(val, int) or not lo <= val <= hi:
+            raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {val!r}")
+    if n_evaluations > timesteps:
+        raise ValueError(f"n_evaluations ({n_evaluations}) must be at most timesteps ({timesteps}): one evaluation "
+                         "every timesteps / n_evaluations steps")
+    if hyper and "n_envs" in hyper:
+        lo, hi = TUNE_BOUNDS["n_envs"]
+        v = hyper["n_envs"]
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise ValueError(f"hyper n_envs must be an integer in [{lo}, {hi}] (rl-zoo steps a DummyVecEnv of "
+                             f"single envs), got {v!r}")
     import gymnasium as gym
 
     import swimenv  # noqa: F401  (registers the ids)
 
-    if env_id not in gym.registry:
-        raise ValueError(f"unknown env id {env_id!r}; swimenv registers "
-                         f"{', '.join(k for k in gym.registry if k.startswith('swimenv/'))}")
+    if env_id not in gym.registry or not env_id.startswith("swimenv/"):
+        raise ValueError(f"{'unknown env id' if env_id not in gym.registry else 'not a swimenv env'} {env_id!r}; "
+                         f"swimenv registers {', '.join(k for k in gym.registry if k.startswith('swimenv/'))}")
     from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER
 
     if algo not in HYPERPARAMS_SAMPLER:
@@ -239,6 +338,7 @@ def tune(env_id: str, *, cost: str | None = None, mode: str = "torque", algo: st
         optimize_hyperparameters=True, storage=url, study_name=study, n_trials=int(trials), n_jobs=int(n_jobs),
         sampler=sampler, pruner=pruner, n_startup_trials=int(n_startup_trials), n_evaluations=int(n_evaluations),
         seed=int(seed), verbose=int(verbose), no_optim_plots=True, device="cpu", config=str(zoo_cfg))
+    prepare_study(url, study)
     with _patched_sampler(algo, _base_log_std(raw), n_envs):
         exp.setup_experiment()
         exp.hyperparameters_optimization()
@@ -257,14 +357,16 @@ def tune(env_id: str, *, cost: str | None = None, mode: str = "torque", algo: st
     out_path = None
     best_number = best_value = None
     if complete:
-        entry = best_entry(study_obj, algo, raw, n_envs)
+        # the hyperparameters fixed with --hyper were the trials' too: the entry records them
+        entry = best_entry(study_obj, algo, {**raw, **dict(hyper or {})}, n_envs)
         entry["env_kwargs"] = {k: v for k, v in kw.items() if k != "cost"}
         best_number, best_value = study_obj.best_trial.number, float(study_obj.best_value)
         out_path = Path(config_out) if config_out is not None else folder / f"best_{study}.yml"
         out_path.parent.mkdir(parents=True, exist_ok=True)
         header = (f"# Best trial {best_number} of Optuna study {study!r} (swimenv tune, rl-zoo's {sampler} sampler): "
                   f"last evaluation reward {best_value:.6g} after {timesteps} steps, {len(complete)} complete trials.\n"
-                  f"# Based on entry {key!r} of {cfg_path.name}; use with: swimenv train --config {out_path}\n")
+                  f"# Based on entry {key!r} of {cfg_path.name}; use with:\n"
+                  f"#   {train_command(env_id, mode, cost_name, algo, out_path)}\n")
         tmp = out_path.with_suffix(out_path.suffix + ".tmp")
         with open(tmp, "w") as f:
             f.write(header)
