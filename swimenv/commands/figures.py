@@ -15,11 +15,18 @@ HELP = ("Write PNG figures of the optimal gaits (U posture, v_x = -0.1 m/s, ||th
 COSTS = ("power", "bending_rate", "torque_rate")
 COLORS = {"power": "tab:blue", "bending_rate": "tab:green", "torque_rate": "tab:red"}
 LABELS = {"power": "power", "bending_rate": "bending rate", "torque_rate": "torque rate"}
+FILES = ("fig3_gaits.png", "fig4_snapshots.png", "fig5_velocity.png", "lambda_omega.png", "pareto.png")
+MAX_PARETO_POINTS = 100  # one Theorem 1 solve per point and cost (~0.2 s each)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", default="docs/figures", help="output directory")
-    p.add_argument("--pareto-points", type=int, default=14, help="amplitude bounds on each Pareto curve")
+    p.add_argument("--out", default=None,
+                   help="output directory (default: a new folder ./figures, ./figures-2, ... that does not exist "
+                        "yet); a folder that already holds these figures is refused unless --force")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite the figures in --out (e.g. to regenerate docs/figures)")
+    p.add_argument("--pareto-points", type=int, default=14,
+                   help=f"amplitude bounds on each Pareto curve, 2..{MAX_PARETO_POINTS}")
 
 
 def write_figures(out: str, pareto_points: int = 14) -> list[str]:
@@ -138,9 +145,30 @@ def write_figures(out: str, pareto_points: int = 14) -> list[str]:
     return paths
 
 
+def fresh_folder(base: str = "figures") -> str:
+    """``base``, or ``base-2``, ``base-3`` ... : the first that does not exist."""
+    k, name = 1, base
+    while os.path.exists(name):
+        k += 1
+        name = f"{base}-{k}"
+    return name
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.pareto_points < 2:
-        raise ValueError(f"--pareto-points must be >= 2, got {args.pareto_points}")
-    for path in write_figures(args.out, args.pareto_points):
+    from swimenv.commands._checks import int_in, writable_dir
+
+    int_in("--pareto-points", args.pareto_points, 2, MAX_PARETO_POINTS)
+    if args.out is None:
+        if args.force:
+            raise ValueError("--force needs --out (the default folder is always a new one)")
+        out = fresh_folder()
+    else:
+        out = args.out
+        there = [f for f in FILES if os.path.exists(os.path.join(out, f))]
+        if there and not args.force:
+            raise ValueError(f"--out {out} already holds {', '.join(there)}: pass --force to overwrite them, or "
+                             "another --out")
+    writable_dir(out, "--out")
+    for path in write_figures(out, args.pareto_points):
         print(path)
     return 0
