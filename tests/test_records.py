@@ -87,7 +87,7 @@ def test_corrupt_statistics_without_fallback_is_a_one_line_error_naming_the_file
     capsys.readouterr()
     assert _train(out, 512, "--resume") == 2
     line = _one_line_error(capsys)
-    assert "step_0000000384.vecnormalize.pkl" in line and "delete" in line
+    assert "step_0000000384.vecnormalize.pkl" in line and "--restart" in line
     assert (out / "model.zip").read_bytes() == model_before  # nothing retrained over it
 
 
@@ -111,7 +111,8 @@ def test_killed_between_model_and_result_finishes_without_training(trained, tmp_
 
 def test_run_stopped_before_its_first_checkpoint_restarts_from_zero_and_says_so(trained, tmp_path, capsys):
     out = _copy(trained, tmp_path)
-    shutil.rmtree(out / "checkpoints")
+    for f in (out / "checkpoints").iterdir():  # the folder is made before run.json; it stays, empty
+        f.unlink()
     for name in ("result.json", "model.zip"):
         (out / name).unlink()
     assert _train(out, 256, "--resume") == 0
@@ -121,12 +122,42 @@ def test_run_stopped_before_its_first_checkpoint_restarts_from_zero_and_says_so(
     assert [r["timesteps"] for r in read_eval_rows(out / "eval.csv")] == [128, 256]
 
 
+def test_a_model_without_its_record_is_not_taken_for_a_checkpoint(trained, tmp_path, capsys):
+    # a kill between a checkpoint's model and its record leaves the model alone: not a checkpoint
+    out = _copy(trained, tmp_path)
+    ck = out / "checkpoints"
+    shutil.copyfile(ck / "step_0000000384.zip", ck / "step_0000000512.zip")
+    assert [c["num_timesteps"] for c in checkpoint_candidates(out)[0]] == [384, 256]
+    assert _train(out, 512, "--resume") == 0
+    assert "from the checkpoint at 384 steps" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("extra, needle", [
     (["--cost", "bogus"], "cost"),
     (["--hyper", "bogus=1"], "bogus"),
     (["--eval-freq", "-1"], "--eval-freq"),
     (["--save-freq", "0"], "--save-freq"),
     (["--env-kwarg", "bogus=1"], "bogus"),
+    # hyperparameters outside their range (issue 19): refused with the range, before anything is written
+    (["--hyper", "gamma=2"], "gamma must be a number in (0, 1], got 2"),
+    (["--hyper", "gamma=0"], "gamma must be a number in (0, 1]"),
+    (["--hyper", "gamma=NaN"], "gamma must be a number in (0, 1]"),
+    (["--hyper", "gae_lambda=1.5"], "gae_lambda must be a number in (0, 1]"),
+    (["--hyper", "learning_rate=0"], "learning_rate must be a number > 0"),
+    (["--hyper", "learning_rate=lin_-1e-3"], "learning_rate must be a number > 0"),
+    (["--hyper", "learning_rate=fast"], "learning_rate must be a number > 0"),
+    (["--hyper", "n_steps=0"], "n_steps must be an integer >= 1"),
+    (["--hyper", "n_steps=12.5"], "n_steps must be an integer >= 1"),
+    (["--hyper", "batch_size=-4"], "batch_size must be an integer >= 1"),
+    (["--hyper", "n_epochs=0"], "n_epochs must be an integer >= 1"),
+    (["--hyper", "clip_range=0"], "clip_range must be a number > 0"),
+    (["--hyper", "ent_coef=-0.1"], "ent_coef must be a number >= 0"),
+    (["--hyper", "max_grad_norm=0"], "max_grad_norm must be a number > 0"),
+    (["--verbose", "5"], "--verbose must be 0, 1 or 2"),
+    (["--verbose", "-1"], "--verbose must be 0, 1 or 2"),
+    (["--mode", "torque", "--env-kwarg", "action_mode=servo"], "action_mode='servo' contradicts --mode torque"),
+    (["--mode", "servo", "--env-kwarg", "action_mode=torque"], "action_mode='torque' contradicts --mode servo"),
+    (["--restart", "--resume"], "give one of them"),
 ])
 def test_bad_arguments_write_nothing(tmp_path, capsys, extra, needle):
     out = tmp_path / "run"

@@ -81,6 +81,10 @@ def test_sigkill_at_random_points_then_resume_ends_like_an_uninterrupted_run(tmp
             if any(f.stat().st_mtime >= start for f in (out / "monitor").glob("*.monitor.csv")):
                 break
             time.sleep(0.01)
+        latest = out / "checkpoints" / "latest.json"
+        if kills >= 2:  # on a loaded machine a rollout can outlast the delays: let later kills fall after a checkpoint
+            while time.time() - start < 120 and proc.is_alive() and not latest.exists():
+                time.sleep(0.01)
         time.sleep(float(rng.uniform(0.2, 2.5)))
         if not proc.is_alive():  # finished before the kill
             assert proc.exitcode == 0
@@ -88,7 +92,6 @@ def test_sigkill_at_random_points_then_resume_ends_like_an_uninterrupted_run(tmp
         os.kill(proc.pid, signal.SIGKILL)
         proc.join()
         kills += 1
-        latest = out / "checkpoints" / "latest.json"
         progress.append(json.loads(latest.read_text())["num_timesteps"] if latest.exists() else 0)
     assert kills >= 5, f"only {kills} kills before the run finished (checkpoints {progress})"
     assert progress[-1] > 0  # the kills did not all fall before the first checkpoint

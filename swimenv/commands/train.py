@@ -49,6 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--out", required=True, help="output directory of the run")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.add_argument("--restart", action="store_true",
+                   help="discard the run in --out (its run.json, checkpoints/, eval.csv, best/, monitor/, tb/, "
+                        "model and result; nothing else in the folder) and train from step 0")
     p.add_argument("--n-envs", type=int, default=None, help="bodies stepped in one batch (default: the entry's)")
     p.add_argument("--dynamics", choices=["nonlinear", "bilinear"], default=None, help="env dynamics")
     p.add_argument("--config", default=None, help="hyperparameter YAML (default: baselines/<algo>.yml)")
@@ -63,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="... or this many seconds of wall time after it (SIGTERM / SIGINT also checkpoint)")
     p.add_argument("--eval-episodes", type=int, default=None, help="episodes per evaluation")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (0, 1)")
+    p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity: 0, 1 or 2")
     p.add_argument("--init-from-demos", default=None, metavar="DIR",
                    help="clone the expert's demonstrations (the Minari datasets folder of swimenv demos --out) into "
                         "the fresh torque-mode PPO policy before learning (normalisation, actor, critic, log_std; "
@@ -83,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         res = train(args.env, mode=args.mode, algo=args.algo, cost=args.cost, dynamics=args.dynamics,
-                    timesteps=args.timesteps, seed=args.seed, out=args.out, resume=args.resume, n_envs=args.n_envs,
+                    timesteps=args.timesteps, seed=args.seed, out=args.out, resume=args.resume, restart=args.restart,
+                    n_envs=args.n_envs,
                     config=args.config, env_overrides=parse_kv(args.env_kwarg),
                     hyper_overrides=parse_kv(args.hyper), eval_freq=args.eval_freq, save_freq=args.save_freq,
                     save_seconds=args.save_seconds, n_eval_episodes=args.eval_episodes,

@@ -40,9 +40,11 @@ from typing import Any
 from swimenv.rl.registry import DEFAULT_ALGO
 
 __all__ = [
+    "HYPER_RANGES",
     "Hyperparams",
     "LinearSchedule",
     "default_config_path",
+    "check_hyper_ranges",
     "horizon_gamma",
     "load_hyperparams",
     "parse_dict_string",
@@ -393,3 +395,93 @@ def zoo_action_noise(noise_type: str, noise_std: float | None, n_actions: int):
     if "ornstein-uhlenbeck" in kind:
         return OrnsteinUhlenbeckActionNoise(mean=mean, sigma=sigma)
     raise ValueError(f"unknown noise_type {noise_type!r} (rl-zoo's: normal, ornstein-uhlenbeck)")
+
+
+# ---------------------------------------------------------------------------- allowed ranges
+# name -> (kind, lower bound, lower open, upper bound, upper open, what else is allowed); the algorithm's
+# own checks come later (PPO's batch_size > 1 ...), these catch values that train into overflow or nonsense
+_REAL, _INT = "a number", "an integer"
+_INF = float("inf")
+HYPER_RANGES: dict[str, tuple] = {
+    "gamma": (_REAL, 0.0, True, 1.0, False, ()),
+    "gae_lambda": (_REAL, 0.0, True, 1.0, False, ()),
+    "tau": (_REAL, 0.0, True, 1.0, False, ()),
+    "learning_rate": (_REAL, 0.0, True, _INF, True, ("lin_<x>",)),
+    "clip_range": (_REAL, 0.0, True, _INF, True, ("lin_<x>",)),
+    "clip_range_vf": (_REAL, 0.0, True, _INF, True, ("lin_<x>", None)),
+    "max_grad_norm": (_REAL, 0.0, True, _INF, True, ()),
+    "target_kl": (_REAL, 0.0, True, _INF, True, (None,)),
+    "noise_std": (_REAL, 0.0, True, _INF, True, (None,)),
+    "vf_coef": (_REAL, 0.0, False, _INF, True, ()),
+    "ent_coef": (_REAL, 0.0, False, _INF, True, ("auto", "auto_<x>")),
+    "target_policy_noise": (_REAL, 0.0, False, _INF, True, ()),
+    "target_noise_clip": (_REAL, 0.0, False, _INF, True, ()),
+    "n_steps": (_INT, 1, False, _INF, True, ()),
+    "batch_size": (_INT, 1, False, _INF, True, ()),
+    "n_epochs": (_INT, 1, False, _INF, True, ()),
+    "buffer_size": (_INT, 1, False, _INF, True, ()),
+    "policy_delay": (_INT, 1, False, _INF, True, ()),
+    "n_quantiles": (_INT, 1, False, _INF, True, ()),
+    "n_critics": (_INT, 1, False, _INF, True, ()),
+    "learning_starts": (_INT, 0, False, _INF, True, ()),
+    "top_quantiles_to_drop_per_net": (_INT, 0, False, _INF, True, ()),
+    "gradient_steps": (_INT, -1, False, _INF, True, ()),  # -1: as many as env steps
+    "sde_sample_freq": (_INT, -1, False, _INF, True, ()),  # -1: once per rollout
+    "train_freq": (_INT, 1, False, _INF, True, ("[n, 'step' | 'episode']",)),
+}
+
+
+def _range_text(name: str) -> str:
+    kind, lo, lo_open, hi, hi_open, extra = HYPER_RANGES[name]
+    if hi == _INF:
+        text = f"{kind} {'>' if lo_open else '>='} {lo:g}"
+    else:
+        text = f"{kind} in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    others = [repr(e) if e is None else e for e in extra]
+    return text + (f" (or {', '.join(str(o) for o in others)})" if others else "")
+
+
+def _in_range(name: str, value) -> bool:
+    kind, lo, lo_open, hi, hi_open, extra = HYPER_RANGES[name]
+    if value is None:
+        return None in extra
+    if isinstance(value, str):
+        v = value.strip()
+        if "lin_<x>" in extra and v.startswith("lin_"):
+            return _in_range(name, _to_float(v[4:]))
+        if "auto" in extra and v == "auto":
+            return True
+        if "auto_<x>" in extra and v.startswith("auto_"):
+            x = _to_float(v[5:])
+            return x is not None and x > 0 and x != _INF
+        value = _to_float(v)
+        if value is None:
+            return False
+    if name == "train_freq" and isinstance(value, (list, tuple)):
+        return len(value) == 2 and _in_range(name, value[0]) and value[1] in ("step", "episode")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value or abs(value) == _INF:
+        return False
+    if kind == _INT and int(value) != value:
+        return False
+    above = value > lo if lo_open else value >= lo
+    below = value < hi if hi_open else value <= hi
+    return above and below
+
+
+def _to_float(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def check_hyper_ranges(hp: Hyperparams) -> None:
+    """Refuse hyperparameter values outside their allowed range (:data:`HYPER_RANGES`): the entry's
+    and the overrides' (``--hyper``), algorithm kwargs and ``noise_std``.
+
+    :raises ValueError: one line naming the hyperparameter, its allowed range and the value.
+    """
+    values = {**hp.algo_kwargs, "noise_std": hp.noise_std}
+    for name, value in values.items():
+        if name in HYPER_RANGES and not _in_range(name, value):
+            raise ValueError(f"--hyper {name} must be {_range_text(name)}, got {value!r} (entry {hp.key!r})")

@@ -51,6 +51,7 @@ __all__ = [
     "OFF_POLICY_ALGOS",
     "RecordError",
     "append_csv",
+    "check_eval_csv",
     "checkpoint_candidates",
     "core_of_venv",
     "latest_checkpoint",
@@ -227,7 +228,9 @@ def save_model_atomic(model, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _tmp(path)
     with open(tmp, "wb") as fh:
-        model.save(fh)
+        # without tensorboard_log: SB3 would store the writing machine's absolute log folder in the
+        # archive's data (a resume passes its own to Algo.load, an evaluation needs none)
+        model.save(fh, exclude=["tensorboard_log"])
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
@@ -302,6 +305,7 @@ def checkpoint_candidates(out: str | os.PathLike) -> tuple[list[dict], list[str]
         return [], notes
     by_step: dict[int, dict] = {}
     zips: dict[int, Path] = {}
+    records = 0
     for f in ck_dir.iterdir():
         m = _STEP_RE.match(f.name)
         if not m:
@@ -310,24 +314,30 @@ def checkpoint_candidates(out: str | os.PathLike) -> tuple[list[dict], list[str]
         if m.group(2) == "zip":
             zips[n] = f
             continue
+        records += 1
         try:
             rec = read_json_record(f, "")
             int(rec["num_timesteps"]), str(rec["model"])
+            _check_record_steps(rec, n)
         except (RecordError, KeyError, TypeError, ValueError) as exc:
             notes.append(f"{f}: unreadable checkpoint record ({str(exc).split('; ')[0].split(': ', 1)[-1]})")
             continue
         by_step[n] = {**rec, "record": str(f)}
     latest = ck_dir / "latest.json"
     if latest.exists():
+        records += 1
         try:
             rec = read_json_record(latest, "")
             n = int(rec["num_timesteps"])
-            str(rec["model"])
+            m = re.match(r"^step_(\d+)\.zip$", Path(str(rec["model"])).name)
+            _check_record_steps(rec, int(m.group(1)) if m else n)
             by_step.setdefault(n, {**rec, "record": str(latest)})
         except (RecordError, KeyError, TypeError, ValueError) as exc:
             notes.append(f"{latest}: unreadable ({str(exc).split('; ')[0].split(': ', 1)[-1]})")
-    for n, z in zips.items():  # runs written before per-checkpoint records: the file names say the step
-        if n not in by_step:
+    for n, z in zips.items():
+        # runs written before per-checkpoint records: the file names say the step. In a run with records,
+        # a model without its record is a checkpoint cut off by a kill (the record marks it complete)
+        if n not in by_step and records == 0:
             st = stats_path_for(z)
             by_step[n] = {"num_timesteps": n, "model": z.name, "vecnormalize": st.name if st.exists() else None,
                           "record": str(z), "inferred": True}
@@ -339,6 +349,12 @@ def checkpoint_candidates(out: str | os.PathLike) -> tuple[list[dict], list[str]
         rec["vecnormalize"] = str(ck_dir / Path(rec["vecnormalize"]).name) if rec.get("vecnormalize") else None
         out_list.append(rec)
     return out_list, notes
+
+
+def _check_record_steps(rec: dict, n: int) -> None:
+    """A checkpoint record's step count must be the one its file names say (``step_<n>``)."""
+    if int(rec["num_timesteps"]) != n:
+        raise ValueError(f"it records num_timesteps {rec['num_timesteps']}, its files are those of step {n}")
 
 
 def check_checkpoint(rec: dict, need_stats: bool = True) -> str | None:
@@ -393,22 +409,67 @@ def append_csv(path: Path, row: dict, fields=EVAL_CSV_FIELDS) -> None:
 
 
 def read_eval_rows(path: Path) -> list[dict]:
-    """The complete rows of an eval.csv (a line cut off by a kill is skipped)."""
+    """The complete rows of an eval.csv (a line cut off by a kill is skipped; the columns of a file
+    written before a column was added are kept, the new ones read as missing)."""
     path = Path(path)
     if not path.exists():
         return []
     rows = []
     with open(path, newline="") as fh:
-        for r in csv.DictReader(fh):
+        reader = csv.DictReader(fh)
+        for r in reader:
             try:
                 r["timesteps"] = int(float(r["timesteps"]))
                 float(r["mean_reward"])
             except (KeyError, TypeError, ValueError):
                 continue
-            if any(r.get(k) is None for k in EVAL_CSV_FIELDS):
-                continue
+            if None in r or any(r.get(k) is None for k in reader.fieldnames or ()):
+                continue  # too many or too few fields
             rows.append(r)
     return rows
+
+
+def check_eval_csv(path: Path, upto: int, evaluations: int | None = None) -> str | None:
+    """None if ``path`` is a learning curve a resume from the checkpoint at ``upto`` steps can continue,
+    else why not (one phrase).
+
+    Every newline-terminated line after the header must be a row of the header's fields with a numeric
+    ``timesteps`` (increasing) and ``mean_reward``; the last line may be cut off (a kill while writing
+    it) and is dropped. ``evaluations``, the checkpoint's count (None: not recorded), must be the number
+    of rows up to ``upto``; a missing file is fine only when that count is 0 or unknown.
+    """
+    path = Path(path)
+    if not path.exists():
+        return f"missing, the checkpoint at {upto} steps records {evaluations} evaluations" if evaluations else None
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        return f"unreadable ({type(exc).__name__})"
+    lines = text.split("\n")[:-1]  # the complete lines (a cut-off last one is dropped)
+    if not lines:
+        return f"holds no complete line, the checkpoint at {upto} steps records {evaluations} evaluations" \
+            if evaluations else None
+    header = next(csv.reader([lines[0]]))
+    if header[:1] != ["timesteps"] or "mean_reward" not in header or not set(header) <= set(EVAL_CSV_FIELDS):
+        return f"not a learning curve (header {lines[0][:60]!r}; expected {','.join(EVAL_CSV_FIELDS[:3])},...)"
+    prev, n_upto = -1, 0
+    for i, line in enumerate(lines[1:], start=2):
+        cells = next(csv.reader([line]), [])
+        row = dict(zip(header, cells))
+        try:
+            t = int(float(row["timesteps"]))
+            float(row["mean_reward"])
+        except (KeyError, ValueError):
+            t = None
+        if t is None or len(cells) != len(header):
+            return f"line {i} is not a row of the learning curve ({line[:40]!r})"
+        if t <= prev:
+            return f"line {i}: timesteps {t} after {prev} (not increasing)"
+        prev = t
+        n_upto += t <= upto
+    if evaluations is not None and n_upto != evaluations:
+        return f"holds {n_upto} evaluations up to step {upto}, the checkpoint records {evaluations}"
+    return None
 
 
 def truncate_csv(path: Path, max_timesteps: int) -> list[dict]:

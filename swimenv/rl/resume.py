@@ -23,6 +23,8 @@ Best models: ``best/step_<N>.*`` for each new best evaluation not yet covered by
 
 from __future__ import annotations
 
+import inspect
+import json
 import math
 import os
 import shutil
@@ -35,6 +37,7 @@ from swimenv.rl.records import (
     _jsonable,
     check_checkpoint,
     checkpoint_candidates,
+    check_eval_csv,
     read_json_record,
     stats_path_for,
     trim_monitors,
@@ -43,11 +46,17 @@ from swimenv.rl.records import (
 )
 
 __all__ = [
+    "APPLIED_ON_RESUME",
+    "RUN_RECORDS",
     "RunExistsError",
     "RunRecords",
     "Rewound",
     "check_replay_buffer",
+    "apply_hyper_changes",
+    "check_logs",
+    "discard_run",
     "finished_result",
+    "hyper_changes",
     "inspect_run",
     "load_checkpoint",
     "prune_best",
@@ -59,6 +68,16 @@ __all__ = [
 ]
 
 _IDENTITY = ("env_id", "algo", "mode", "seed")  # a resume must give the run's own
+# the files and folders of a run (what --restart removes; any of them without run.json is damage)
+RUN_RECORDS = ("run.json", "checkpoints", "eval.csv", "best", "monitor", "tb", "model.zip", "model.vecnormalize.pkl",
+               "result.json", "bc.zip", "bc.vecnormalize.pkl")
+# hyperparameters a resume from a checkpoint may change: they act on the loaded model or the trainer
+# (the budget, the evaluation and checkpoint schedule; learning_rate: see apply_hyper_changes); every other
+# is built into the model (its networks, buffers, normalisation, noise) and is refused
+APPLIED_ON_RESUME = ("n_timesteps", "eval_freq", "save_freq", "n_eval_episodes", "learning_rate")
+# not compared: the entry's name; the env kwargs (compared whole, as the bodies are made); the trainer's
+# settings (they act by construction, and run.json records their values of the latest session)
+_NOT_COMPARED = ("key", "algo_kwargs", "env_kwargs", "n_timesteps", "eval_freq", "save_freq", "n_eval_episodes")
 
 
 class RunExistsError(ValueError):
@@ -182,7 +201,9 @@ class RunRecords:
     :ivar out: the run directory. :ivar old: its run.json (on a resume), else None.
     :ivar candidates: its checkpoints, newest first (:func:`~swimenv.rl.records.checkpoint_candidates`).
     :ivar notes: what could not be read (said before training). :ivar has_run: OUT holds a run.
-    :ivar resume: the run is resumed.
+    :ivar resume: the run is resumed. :ivar restart: the run in OUT is discarded, training starts at 0.
+    :ivar hyper_changes: hyperparameters that differ from run.json's, ``{name: {"from": a, "to": b}}``
+        (only those of :data:`APPLIED_ON_RESUME` get this far on a resume from a checkpoint).
     """
 
     out: Path
@@ -191,26 +212,54 @@ class RunRecords:
     notes: list = field(default_factory=list)
     has_run: bool = False
     resume: bool = False
+    restart: bool = False
+    hyper_changes: dict = field(default_factory=dict)
 
 
-def inspect_run(out: Path, run_info: dict, *, resume: bool) -> RunRecords:
-    """Read OUT (nothing is written) and refuse what cannot be resumed.
+def _present_records(out: Path) -> list[str]:
+    return [name for name in RUN_RECORDS if (out / name).exists()]
+
+
+def hyper_changes(old: dict, new: dict) -> dict:
+    """The hyperparameters whose values differ between two ``Hyperparams.to_json()`` records, by name
+    (the algorithm's kwargs by their own names): ``{name: {"from": old, "to": new}}`` (None: unset).
+    The budget and the evaluation / checkpoint schedule are not compared (they act on the trainer)."""
+    def flat(rec: dict) -> dict:
+        rec = json.loads(json.dumps(_jsonable(rec or {})))
+        out = {k: v for k, v in rec.items() if k not in _NOT_COMPARED}
+        out.update(rec.get("algo_kwargs") or {})
+        return out
+
+    a, b = flat(old), flat(new)
+    return {k: {"from": a.get(k), "to": b.get(k)} for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def inspect_run(out: Path, run_info: dict, *, resume: bool, restart: bool = False) -> RunRecords:
+    """Read OUT (nothing is written) and refuse what cannot be resumed truly.
 
     :param out: the run directory. :param run_info: the record this call would write (run.json).
-    :param resume: continue the run in OUT.
-    :raises RunExistsError: OUT holds a run and ``resume`` is False.
-    :raises RecordError: run.json unreadable, or missing beside checkpoints.
-    :raises ValueError: a resume with other arguments than the run's.
+    :param resume: continue the run in OUT. :param restart: discard the run in OUT (its records, see
+        :data:`RUN_RECORDS`) and train from step 0.
+    :raises RunExistsError: OUT holds a run and neither ``resume`` nor ``restart`` is given.
+    :raises RecordError: run.json unreadable, or missing beside the other records.
+    :raises ValueError: a resume with other arguments than the run's; ``resume`` and ``restart`` together.
     """
     out = Path(out)
+    if resume and restart:
+        raise ValueError("--resume continues the run in --out, --restart discards it: give one of them")
     run_path = out / "run.json"
     cands, notes = checkpoint_candidates(out)
-    has_run = run_path.exists() or bool(cands) or bool(notes)
-    if has_run and not resume:
-        raise RunExistsError(f"{out} already holds a training run; pass --resume to continue it or choose another --out")
-    old = None
-    if resume and run_path.exists():
-        old = read_json_record(run_path, f"restore it, or delete {out} to train from scratch")
+    present = _present_records(out)
+    has_run = bool(present) or bool(cands) or bool(notes)
+    if has_run and not resume and not restart:
+        raise RunExistsError(f"{out} already holds a training run; pass --resume to continue it, --restart to "
+                             "discard it, or choose another --out")
+    if restart or not resume:
+        return RunRecords(out=out, old=None, candidates=(), has_run=has_run, restart=restart)
+    old, changes = None, {}
+    fix = f"restore it, or pass --restart to train {out} from step 0"
+    if run_path.exists():
+        old = read_json_record(run_path, fix)
         for k in _IDENTITY:
             if old.get(k) != run_info[k]:
                 raise ValueError(f"--resume: {out} was trained with {k}={old.get(k)!r}, not {run_info[k]!r} "
@@ -221,10 +270,11 @@ def inspect_run(out: Path, run_info: dict, *, resume: bool) -> RunRecords:
         if _jsonable(old.get("env_kwargs")) != _jsonable(run_info["env_kwargs"]):
             raise ValueError(f"--resume: {out} was trained with env kwargs {old.get('env_kwargs')}, "
                              f"not {run_info['env_kwargs']}")
-    elif resume and cands:
-        raise RecordError(f"{run_path}: missing beside the checkpoints in {out / 'checkpoints'}; restore it, "
-                          f"or delete {out} to train from scratch")
-    return RunRecords(out=out, old=old, candidates=tuple(cands), notes=list(notes), has_run=has_run, resume=resume)
+        changes = hyper_changes(old.get("hyperparams") or {}, run_info["hyperparams"])
+    elif present or cands:
+        raise RecordError(f"{run_path}: missing beside {', '.join(present) or 'the checkpoints'} in {out}; {fix}")
+    return RunRecords(out=out, old=old, candidates=tuple(cands), notes=list(notes), has_run=has_run, resume=True,
+                      hyper_changes=changes)
 
 
 def finished_result(rr: RunRecords, n_timesteps: int, log: Callable[[str], None]) -> dict | None:
@@ -253,30 +303,47 @@ def load_checkpoint(rr: RunRecords, *, need_stats: bool, off_policy: bool,
 
     :param rr: from :func:`inspect_run`. :param need_stats: the run normalises (statistics needed).
     :param off_policy: the algorithm keeps a replay buffer. :param load: record -> model.
-    :raises RecordError: no usable checkpoint although the run has checkpoints (names the file).
+    :raises RecordError: no usable checkpoint although the run has checkpoints (names the file), or
+        its checkpoints folder is missing.
+    :raises ValueError: a changed hyperparameter a loaded model cannot take (one line naming it).
     """
     out, cands, notes = rr.out, rr.candidates, rr.notes
+    ck_dir = out / "checkpoints"
     if not rr.resume:
         return None, None
     if not cands:
         if notes:
-            raise RecordError(f"{notes[0]}; no valid checkpoint in {out / 'checkpoints'}: restore it, or delete "
-                              f"{out / 'checkpoints'} to retrain from step 0")
+            raise RecordError(f"{notes[0]}; no valid checkpoint in {ck_dir}: restore it, or pass --restart to "
+                              f"train {out} from step 0")
+        if rr.old is not None and not ck_dir.is_dir():  # made before run.json: a missing one was removed
+            raise RecordError(f"{ck_dir}: missing beside {out / 'run.json'} (deleted or moved); restore it, or "
+                              f"pass --restart to train {out} from step 0")
         return None, None
+    for name, ch in rr.hyper_changes.items():
+        if name not in APPLIED_ON_RESUME:
+            raise ValueError(f"--resume: hyperparameter {name} is {ch['to']!r} (--hyper or the entry), {out} was "
+                             f"trained with {ch['from']!r}, and a loaded model cannot take a new {name}: resume "
+                             f"with --hyper {name}={json.dumps(ch['from'])}, or --restart "
+                             f"(changeable on resume: {', '.join(APPLIED_ON_RESUME)})")
     for i, rec in enumerate(cands):
         why = check_checkpoint(rec, need_stats)
         if why is None and off_policy:
-            why = check_replay_buffer(rec, out / "checkpoints")
+            why = check_replay_buffer(rec, ck_dir)
         if why is None:
             try:
-                return load(rec), rec
+                model = load(rec)
             except Exception as exc:  # noqa: BLE001 - a damaged archive fails in many ways
                 msg = str(exc).splitlines()[0][:120] if str(exc) else ""
                 why = f"{rec['model']}: cannot be loaded ({type(exc).__name__}: {msg})"
+            else:
+                if int(model.num_timesteps) == int(rec["num_timesteps"]):
+                    return model, rec
+                why = (f"{rec['record']}: records {rec['num_timesteps']} steps, its model {Path(rec['model']).name} "
+                       f"holds {int(model.num_timesteps)}")
         nxt = cands[i + 1] if i + 1 < len(cands) else None
         if nxt is None:
-            raise RecordError(f"{why}; no other valid checkpoint in {out / 'checkpoints'}: restore it, or delete "
-                              f"{out / 'checkpoints'} to retrain from step 0")
+            raise RecordError(f"{why}; no other valid checkpoint in {ck_dir}: restore it, or pass --restart to "
+                              f"train {out} from step 0")
         notes.append(f"checkpoint at {rec['num_timesteps']} steps unusable ({why}); "
                      f"falling back to the older one at {nxt['num_timesteps']} steps")
     raise AssertionError("unreachable")  # pragma: no cover
@@ -297,6 +364,59 @@ def record_history(rr: RunRecords, run_info: dict, ck: dict | None, warn: Callab
              f"continues with {run_info['rk4_step']:.3g} s")
     elif old.get("rk4_step_changes"):
         run_info["rk4_step_changes"] = old["rk4_step_changes"]
+    history = list(old.get("hyperparam_changes", [])) if ck is not None else []
+    if ck is not None and rr.hyper_changes:
+        history.append({"at_timesteps": int(ck["num_timesteps"]), "changes": rr.hyper_changes})
+        warn(f"--resume: {rr.out} continues with " + ", ".join(
+            f"{k}={c['to']!r} (was {c['from']!r})" for k, c in rr.hyper_changes.items()))
+    if history:
+        run_info["hyperparam_changes"] = history
+
+
+def apply_hyper_changes(model: Any, changes: dict) -> None:
+    """Give a loaded model the changed hyperparameters it can take (:data:`APPLIED_ON_RESUME`): a new
+    ``learning_rate`` (a number or ``lin_<x>``; None: the algorithm's default) becomes its schedule,
+    which SB3 applies to every optimiser at each update. The others act on the trainer, not the model.
+    """
+    if "learning_rate" in changes:
+        from swimenv.rl.config import parse_schedule
+
+        to = changes["learning_rate"]["to"]
+        if to is None:
+            to = inspect.signature(type(model).__init__).parameters["learning_rate"].default
+        model.learning_rate = parse_schedule(to)
+        model._setup_lr_schedule()
+
+
+def check_logs(rr: RunRecords, ck: dict | None) -> None:
+    """Before anything is written: the learning curve of a run resumed from ``ck`` must be readable and
+    hold the checkpoint's evaluations (:func:`~swimenv.rl.records.check_eval_csv`).
+
+    :raises RecordError: eval.csv damaged, or missing while the checkpoint records evaluations.
+    """
+    if ck is None:
+        return
+    path = rr.out / "eval.csv"
+    n = ck.get("evaluations")
+    why = check_eval_csv(path, int(ck["num_timesteps"]), None if n is None else int(n))
+    if why is not None:
+        raise RecordError(f"{path}: {why}; restore it, or pass --restart to train {rr.out} from step 0")
+
+
+def discard_run(out: Path) -> list[str]:
+    """Remove the records of the run in ``out`` (:data:`RUN_RECORDS` only: nothing else in the folder);
+    returns what was removed."""
+    removed = []
+    for name in RUN_RECORDS:
+        p = Path(out) / name
+        if p.is_dir():
+            shutil.rmtree(p)
+        elif p.exists():
+            p.unlink()
+        else:
+            continue
+        removed.append(name)
+    return removed
 
 
 @dataclass(frozen=True)
@@ -335,7 +455,8 @@ def rewind_logs(rr: RunRecords, ck: dict | None, eval_freq: int, log: Callable[[
         return Rewound(S, float(ck.get("wall_seconds") or 0.0), best, best_at, next_eval,
                        int(ck.get("evaluations") or 0))
     if rr.resume and rr.has_run:
-        log(f"{out} has no checkpoint yet (stopped before its first one): training from step 0")
+        log(f"{out} has no checkpoint yet (stopped before its first one): training from step 0 (the "
+            "evaluations and training episodes of that session are discarded with its work)")
     elif rr.resume:
         log(f"{out}: nothing to resume, starting a new run")
     for p in (out / "eval.csv", out / "result.json", out / "model.zip", out / "model.vecnormalize.pkl"):

@@ -80,7 +80,7 @@ from swimenv.rl.callbacks import (
     progress_callback,
     stderr_line,
 )
-from swimenv.rl.config import Hyperparams, load_hyperparams
+from swimenv.rl.config import Hyperparams, check_hyper_ranges, load_hyperparams
 from swimenv.rl.evaluate import TRANSIENT_SECONDS
 from swimenv.rl.noise import apply_policy_noise, check_noise, episode_steps, init_actor, noise_algo_kwargs
 from swimenv.rl.records import (
@@ -101,7 +101,10 @@ from swimenv.rl.registry import ALGOS, DEFAULT_ALGO, DEFAULT_MODE, DEFAULT_NOISE
 from swimenv.rl.resume import (
     RunExistsError,
     RunRecords,
+    apply_hyper_changes,
+    check_logs,
     check_replay_buffer,
+    discard_run,
     finished_result,
     inspect_run,
     load_checkpoint,
@@ -241,7 +244,7 @@ def train(env_id: str, *, mode: str = DEFAULT_MODE, algo: str = DEFAULT_ALGO, co
           verbose: int = 0, device: str = "cpu", log: Callable[[str], None] | None = None,
           progress: Callable[[int, int], None] | None = None, progress_seconds: float = 2.0,
           noise: str = DEFAULT_NOISE, init_from_demos: str | os.PathLike | None = None,
-          demos_dataset: str | None = None, bc_kwargs: dict | None = None) -> TrainResult:
+          demos_dataset: str | None = None, bc_kwargs: dict | None = None, restart: bool = False) -> TrainResult:
     """Train (or resume) one agent; see the module docstring for the outputs.
 
     :param env_id: Gymnasium id. :param mode: a training mode of :data:`~swimenv.rl.registry.MODES`.
@@ -250,7 +253,7 @@ def train(env_id: str, *, mode: str = DEFAULT_MODE, algo: str = DEFAULT_ALGO, co
     :param cost, dynamics: env kwargs (None: the entry's / env's default).
     :param timesteps: budget (None: the entry's ``n_timesteps``). :param n_envs: bodies per batch.
     :param config: the YAML (None: ``baselines/<algo>.yml``). :param out: the run directory.
-    :param resume: continue the run in ``out`` from its newest usable checkpoint.
+    :param resume: continue the run in ``out`` from its newest usable checkpoint. :param restart: discard it.
     :param env_overrides: further env kwargs. :param hyper_overrides: entry fields or algorithm kwargs.
     :param eval_freq: evaluate every N env steps of the run (None: the entry's; 0: never).
     :param save_freq, save_seconds: checkpoint at the first rollout boundary N env steps or this many
@@ -274,8 +277,8 @@ def train(env_id: str, *, mode: str = DEFAULT_MODE, algo: str = DEFAULT_ALGO, co
                            hyper_overrides=hyper_overrides, eval_freq=eval_freq, save_freq=save_freq,
                            save_seconds=save_seconds, n_eval_episodes=n_eval_episodes, transient=transient,
                            noise=noise, init_from_demos=init_from_demos, demos_dataset=demos_dataset,
-                           bc_kwargs=bc_kwargs, log=log)
-    rr = inspect_run(Path(out), spec.run_info, resume=resume)
+                           bc_kwargs=bc_kwargs, verbose=verbose, log=log)
+    rr = inspect_run(Path(out), spec.run_info, resume=resume, restart=restart)
     done = finished_result(rr, spec.hp.n_timesteps, log)
     if done is not None:
         return _already_done(rr.out, done)
@@ -295,13 +298,15 @@ def check_arguments(env_id: str, *, mode: str, algo: str, cost: str | None, dyna
                     env_overrides: dict | None, hyper_overrides: dict | None, eval_freq: int | None,
                     save_freq: int | None, save_seconds: float, n_eval_episodes: int | None,
                     transient: float | None, noise: str, init_from_demos, demos_dataset: str | None,
-                    bc_kwargs: dict | None, log: Callable[[str], None]) -> TrainSpec:
+                    bc_kwargs: dict | None, verbose: int, log: Callable[[str], None]) -> TrainSpec:
     """Step 1: every argument checked, before anything is written (see :func:`train` for them).
 
     :raises ValueError: one line naming the bad argument.
     """
     check_algo(algo)
     check_noise(algo, noise)
+    if isinstance(verbose, bool) or verbose not in (0, 1, 2):
+        raise ValueError(f"--verbose must be 0, 1 or 2 (SB3's verbosity), got {verbose!r}")
     if init_from_demos is not None and (algo != DEMOS_ALGO or mode != DEMOS_MODE):
         raise ValueError(f"--init-from-demos clones the expert into a {DEMOS_MODE}-mode {DEMOS_ALGO.upper()} policy "
                          f"(--algo {DEMOS_ALGO} --mode {DEMOS_MODE}), got --algo {algo} --mode {mode}")
@@ -319,6 +324,12 @@ def check_arguments(env_id: str, *, mode: str, algo: str, cost: str | None, dyna
     if hp.n_timesteps < 1:
         raise ValueError(f"--timesteps must be >= 1, got {hp.n_timesteps}")
     _check_int("n_envs", hp.n_envs, 1)
+    check_hyper_ranges(hp)
+    implied = mode_env_kwargs(mode)["action_mode"]
+    for where, kw in (("--env-kwarg", env_overrides or {}), (f"the entry {hp.key!r}'s env_kwargs", hp.env_kwargs)):
+        if env_id.startswith("swimenv/") and "action_mode" in kw and kw["action_mode"] != implied:
+            raise ValueError(f"{where} action_mode={kw['action_mode']!r} contradicts --mode {mode} (which acts "
+                             f"through action_mode={implied!r}): choose the mode with --mode, not action_mode")
     env_kwargs = {**hp.env_kwargs, **mode_env_kwargs(mode)}
     if cost is not None:
         env_kwargs["cost"] = cost
@@ -405,6 +416,7 @@ def build_model(spec: TrainSpec, envs: _Envs, rr: RunRecords, *, device: str, ve
                                                        num_timesteps=n)["action_noise"]
         apply_policy_noise(model, spec.algo, spec.noise, n_envs=hp.n_envs, seq_len=envs.seq_len, seed=spec.seed,
                            num_timesteps=n)
+        apply_hyper_changes(model, rr.hyper_changes)  # the changed values it can take (the others were refused)
         return model
 
     model, ck = load_checkpoint(rr, need_stats=bool(hp.normalize), off_policy=off_policy, load=load)
@@ -440,10 +452,14 @@ def write_records(spec: TrainSpec, rr: RunRecords, ck: dict | None, model, envs:
     from stable_baselines3.common.monitor import ResultsWriter
 
     out = rr.out
+    check_logs(rr, ck)
     for n in rr.notes:
         log(n)
     record_history(rr, spec.run_info, ck, lambda m: warnings.warn(m, stacklevel=4))
     out.mkdir(parents=True, exist_ok=True)
+    if rr.restart and rr.has_run:
+        log(f"--restart: removed {', '.join(discard_run(out))} of the run in {out}; training from step 0")
+    (out / "checkpoints").mkdir(exist_ok=True)  # before run.json: from then on a missing one was removed
     write_json_atomic(out / "run.json", spec.run_info)
     if cloned:  # the cloned policy before fine-tuning (swimenv evaluate --policy OUT/bc.zip)
         save_pair(model, model.get_vec_normalize_env(), out / "bc.zip")
