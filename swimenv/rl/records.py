@@ -6,7 +6,9 @@ this module and neither imports the other.
 Records (all paths inside a record are relative to the run directory ``OUT`` or its
 ``checkpoints/`` folder, never absolute):
 
-    run.json                               what was trained (env id, kwargs, mode, seed, hyperparameters)
+    checkpoints/                           made before run.json (a missing one was removed)
+    run.json                               what was trained (env id, kwargs, mode, seed, hyperparameters,
+                                           the hyperparameters changed on resume and when)
     checkpoints/step_<N>.zip               model                 } written in this order, each through
     checkpoints/step_<N>.vecnormalize.pkl  normalization stats   } a temporary file, fsync and
     checkpoints/step_<N>.json              the checkpoint record } os.replace; the record marks the
@@ -21,7 +23,11 @@ A checkpoint record holds ``num_timesteps``, the file names, the wall time, the 
 and the size of the session's monitor file at that moment, so a resume can cut every log back to
 the checkpoint. :func:`checkpoint_candidates` lists the checkpoints newest first (from their own
 records, ``latest.json``, or for runs written before the records existed, the file names), and
-says what it could not read.
+says what it could not read (a record whose step count is not its file name's is not read; in a
+run with records, a model without its record is a checkpoint cut off by a kill, not a checkpoint).
+:func:`check_eval_csv` says whether a learning curve can be continued from a checkpoint.
+
+Models are saved without SB3's ``tensorboard_log`` (the writing machine's absolute folder).
 
 Loading a model or its statistics unpickles them (Stable-Baselines3 archives hold pickled
 objects): load only files you trust.

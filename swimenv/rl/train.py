@@ -19,15 +19,26 @@ at the first rollout boundary after ``save_freq`` env steps or ``save_seconds`` 
 finish, checkpoints, and stops (:class:`TrainingInterrupted`); a second signal stops at once.
 The two newest checkpoints are kept.
 
-``resume=True`` continues from the newest checkpoint whose files are complete; if the newest is
-damaged it says so and falls back to the older one. It never restarts silently: a record that
-cannot be read (run.json, a checkpoint with no valid fallback) is a :class:`RecordError` that names
-the file and the fix; a run stopped before its first checkpoint restarts from step 0 with a line
-that says so. The learning curve (eval.csv), the evaluation schedule (every ``eval_freq`` env
-steps of the run, counted over all sessions; 0 = no evaluation), the best model and the
-training-episode logs are cut back to the checkpoint resumed from and continue from there; a
-finished run is not retrained (a run killed after its final model but before result.json is
-finished without training).
+``resume=True`` continues from the newest checkpoint whose files are complete and whose record
+agrees with them (its step count is that of its file names and of its model's own
+``num_timesteps``); if the newest is damaged it says so and falls back to the older one. It never
+restarts silently and never rebuilds a record: a record that cannot be read (run.json, a checkpoint
+with no valid fallback, a damaged eval.csv or one that lacks the checkpoint's evaluations, a deleted
+checkpoints/ folder, records without their run.json) is a :class:`RecordError` that names the file
+and the fix; ``restart=True`` (``--restart``) discards the run's records explicitly and trains
+from step 0. The checkpoints/ folder is made before run.json, so a run stopped before its first
+checkpoint has an empty one: it restarts from step 0 with a line that says so. The learning curve
+(eval.csv), the evaluation schedule (every ``eval_freq`` env steps of the run, counted over all
+sessions; 0 = no evaluation), the best model and the training-episode logs are cut back to the
+checkpoint resumed from and continue from there; a finished run is not retrained (a run killed after
+its final model but before result.json is finished without training).
+
+Hyperparameters on resume (:mod:`swimenv.rl.resume`): the budget and the evaluation / checkpoint
+schedule may change; a new ``learning_rate`` is applied to the loaded model (its schedule, which SB3
+gives every optimiser at each update) and recorded in run.json (``hyperparam_changes``: the step and
+the old and new values); any other changed hyperparameter (``n_steps``, ``buffer_size``, the
+networks ...) is built into the model and refused with one line naming it. Saved models carry no
+``tensorboard_log`` (the machine's absolute folder); a resume passes its own.
 
 torch runs with one thread (``torch.set_num_threads(1)``); set ``OPENBLAS_NUM_THREADS=1`` before
 numpy is imported (the ``swimenv train`` command does).
