@@ -29,6 +29,9 @@ COMMANDS: dict[str, str] = {
 _NEGATIVE_NUMBER = re.compile(r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?$|^-(?:inf|nan|infinity)$", re.IGNORECASE)
 
 
+_GYM_SUFFIX = re.compile(r" was raised from the environment creator for \S+ with kwargs \(.*\)$", re.DOTALL)
+
+
 class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Adds "(default: X)" only where the help does not state its default already and X is not None."""
 
@@ -70,6 +73,9 @@ def one_line(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
         text = f"{exc.filename}: {exc.strerror}"
+    # gymnasium appends " was raised from the environment creator for ID with kwargs ({...})" to an
+    # env's own error: the env's message names the argument already
+    text = _GYM_SUFFIX.sub("", text)
     return "; ".join(ln.strip() for ln in text.splitlines() if ln.strip())
 
 

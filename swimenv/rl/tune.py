@@ -182,10 +182,11 @@ def _storage_url(storage: str) -> str:
 
     try:
         url = make_url(storage)
-        url.get_dialect()
     except sqlalchemy.exc.ArgumentError:
         raise ValueError(f"storage {storage!r} is not an SQLAlchemy URL (e.g. sqlite:///tune.db)") from None
-    except sqlalchemy.exc.NoSuchModuleError:
+    try:
+        url.get_dialect()
+    except sqlalchemy.exc.ArgumentError:  # NoSuchModuleError: no such dialect or driver
         raise ValueError(f"storage {storage!r}: unknown database scheme {url.drivername!r} (use sqlite:///FILE.db, "
                          "postgresql://..., mysql://... or a JournalStorage FILE.log)") from None
     if url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
