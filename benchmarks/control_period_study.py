@@ -4,7 +4,7 @@ optimal gait through the env's own action interface? (Chooses the env defaults; 
     OPENBLAS_NUM_THREADS=1 python benchmarks/control_period_study.py [--env swimenv/Jellyfish-v0]
         [--cost power] [--seconds 2] [--json out.json]
 
-The body is open-loop unstable about the nominal posture (DESIGN.md section 5), so a torque held
+The body is open-loop unstable about the nominal posture (docs/physics.md §5), so a torque held
 over a control period dt with the feedback computed only once per period must be refreshed faster
 than the instability grows. For each setting the expert (:class:`swimenv.expert.ExpertPolicy`:
 inverse-dynamics feedforward along theta*(t) at the measured velocity + joint PD, kp = 3e-5 N m/rad,

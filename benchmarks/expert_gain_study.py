@@ -1,4 +1,4 @@
-"""Gain study for the expert's joint PD (DESIGN.md section 7; README "Expert").
+"""Gain study for the expert's joint PD (docs/physics.md §7; README "Expert").
 
 For the power gait on swimenv/Jellyfish-v0 (nonlinear and bilinear, torque mode at the default
 1 ms control period), run the expert for 2 s with several (kp, kd) pairs, and without its

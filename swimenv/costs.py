@@ -2,7 +2,7 @@
 
 * :meth:`Cost.pi` gives Pi(j omega), the Hermitian weight of the frequency-domain quadratic form
   used by the solver (eq. 7): for a harmonic gait with phasors z = [theta_hat; u_hat],
-  ``z* Pi(j omega) z = 2 * (time average of the integrand)`` (DESIGN.md section 2).
+  ``z* Pi(j omega) z = 2 * (time average of the integrand)`` (docs/physics.md §2).
 * :meth:`Cost.integrand` gives the instantaneous integrand in the time domain, used by the
   environment's reward: for a batch of deviations vartheta = theta - eta, their rates, torques
   u and torque rates.

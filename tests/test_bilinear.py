@@ -39,7 +39,7 @@ def test_nominal_coefficients_match_the_nonlinear_model(bm):
     np.testing.assert_allclose(bm.J, chain.mass_matrix(eta[None])[0], rtol=0, atol=0)
     # eq. (2): E_0 v_o + k_eta = 0
     np.testing.assert_allclose(bm.E0 @ bm.v_o + chain.K @ eta, 0, atol=1e-12 * np.abs(bm.E0).max())
-    # a_1 = drag / speed at the U posture (DESIGN.md section 4: ~0.0239 N s/m)
+    # a_1 = drag / speed at the U posture (docs/physics.md §4: ~0.0239 N s/m)
     assert bm.a[0] == pytest.approx(0.0239, rel=5e-3)
     assert abs(bm.a[1]) < 1e-15
 
@@ -77,7 +77,7 @@ def test_quadratic_term_remainder_is_third_order(bm):
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     # O(h^3) remainder: halving h divides the error by ~8 (6..10 allows the h^4 term)
     assert np.all((ratios > 6) & (ratios < 10)), ratios
-    # each link's drag depends on its own angle only, so the Hessian is diagonal (DESIGN.md 3.7)
+    # each link's drag depends on its own angle only, so the Hessian is diagonal (docs/physics.md §3.7)
     off = bm.C2.copy()
     off[:, :, np.arange(n), np.arange(n)] = 0
     assert np.abs(off).max() < 1e-12 * np.abs(bm.C2).max()

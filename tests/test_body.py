@@ -12,7 +12,7 @@ def test_leech_defaults_follow_the_appendix():
     b = BodyParams()
     n, m, ell = 18, 1.1e-3, 0.1073
     assert b.n_links == n and b.n_joints == n - 1 and b.n_actuated == n - 1
-    # Exact arithmetic of the appendix (DESIGN.md 3.4: l_i is the half-length); rtol 1e-15 is
+    # Exact arithmetic of the appendix (docs/physics.md §3.4: l_i is the half-length); rtol 1e-15 is
     # a few ulps, the only error being float rounding of the same formulas.
     np.testing.assert_allclose(b.link_masses, m / n, rtol=1e-15)
     np.testing.assert_allclose(b.half_lengths, ell / (2 * n), rtol=1e-15)

@@ -1,7 +1,7 @@
 """Independent checks of the nonlinear chain model, eq. (1) (swimenv.model.chain).
 
 Scales used throughout: link rates ~3 rad/s, v ~0.1 m/s, torques ~2e-5 N m (the paper's
-optimal gaits need peak torques ~5e-5 N m, DESIGN.md 7). J_theta has condition number ~250
+optimal gaits need peak torques ~5e-5 N m, docs/physics.md §7). J_theta has condition number ~250
 at such states, so every algebraic identity below holds to ~1e-13 relative in float64; the
 tolerances (1e-10 relative to the largest term of each identity) leave a wide margin for
 rounding yet are far below any modelling error (a wrong sign or factor gives O(1)).

@@ -53,8 +53,8 @@ def test_expert_on_nonlinear_body_swims_at_the_enforced_gait_speed():
                           periods=1).periodic_mean_velocity[0]
     # tracking error ~1e-4 rad (control-period study): the tracked body swims like the enforced gait
     assert vx == pytest.approx(v_enf, rel=0.01)
-    assert -0.075 < vx < -0.065  # DESIGN.md section 5: about -69.6 mm/s
-    assert cost == pytest.approx(0.66e-3, rel=0.05)  # DESIGN.md section 5: about 0.66 mW
+    assert -0.075 < vx < -0.065  # docs/physics.md §5: about -69.6 mm/s
+    assert cost == pytest.approx(0.66e-3, rel=0.05)  # docs/physics.md §5: about 0.66 mW
 
 
 def test_speed_matched_expert_reaches_the_target():

@@ -24,7 +24,7 @@ def test_u_posture_shape(upost):
 
 
 def test_u_posture_holds_eq2(upost):
-    """(2) holds exactly by the mirror symmetry of the U (DESIGN.md 4): the residual is rounding only."""
+    """(2) holds exactly by the mirror symmetry of the U (docs/physics.md §4): the residual is rounding only."""
     assert upost.relative_residual < 1e-10
     # recompute independently of the posture's own bookkeeping
     chain = Chain(upost.body)
@@ -57,11 +57,11 @@ def test_u_posture_stiffness(upost):
     assert k.shape == (17,)
     np.testing.assert_array_equal(upost.body.joint_stiffness, k)
     assert np.all(k > 0)
-    assert np.all((k > 1e-8) & (k < 5e-7))  # DESIGN.md 4: about 2e-8 ... 2e-7 N m/rad
+    assert np.all((k > 1e-8) & (k < 5e-7))  # docs/physics.md §4: about 2e-8 ... 2e-7 N m/rad
     assert np.argmin(k) == 8  # joint 9 of 17, the centre
     # mirror symmetric springs
     np.testing.assert_allclose(k, k[::-1], rtol=1e-9)
-    # drag coefficient a_1 = drag / |v| ~ 0.0239 N s/m (DESIGN.md 4), to 1 %
+    # drag coefficient a_1 = drag / |v| ~ 0.0239 N s/m (docs/physics.md §4), to 1 %
     a1 = abs(upost.drag_force) / abs(V_O)
     assert a1 == pytest.approx(0.0239, rel=0.01)
 

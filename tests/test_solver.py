@@ -67,7 +67,7 @@ def test_table2_frequencies_within_one_percent(sols, cost):
 
 
 def test_known_pareto_weights_and_power(sols):
-    # DESIGN.md section 5: 1 - beta ~ 2e-4 (power), ~ 6e-6 (torque rate); power ~ 0.99 mW
+    # docs/physics.md §5: 1 - beta ~ 2e-4 (power), ~ 6e-6 (torque rate); power ~ 0.99 mW
     assert sols["power"].one_minus_beta == pytest.approx(2.0e-4, rel=0.05)
     assert sols["torque_rate"].one_minus_beta == pytest.approx(5.8e-6, rel=0.05)
     assert sols["power"].mean_cost == pytest.approx(0.98743e-3, rel=1e-3)

@@ -2,13 +2,13 @@
 acting through an environment's own action interface.
 
 Both the nonlinear and the bilinear body are open-loop unstable about the U posture
-(DESIGN.md section 5), so the optimal torque u(t) = Re[q_o e^{jwt}] alone does not hold the gait.
+(docs/physics.md §5), so the optimal torque u(t) = Re[q_o e^{jwt}] alone does not hold the gait.
 The expert tracks theta*(t) = eta + s(t) Re[a theta_hat e^{jwt}] (:class:`GaitReference`):
 
     u = u_ff(t + dt/2) + kp (phi*(t) - phi) + kd (phi*_dot(t) - phi_dot),
 
 with u_ff the exact inverse dynamics of the env's model along theta* at the *measured* velocity
-(eq. 1 or eq. 3; the measured v in L_vartheta v matters on the bilinear body, DESIGN.md section 7),
+(eq. 1 or eq. 3; the measured v in L_vartheta v matters on the bilinear body, docs/physics.md §7),
 evaluated at the middle of the control period because the torque is held over it, and joint
 PD on phi = B^T theta. Gains (study in ``benchmarks/expert_gain_study.py``, README):
 kp = 3e-5 N m/rad, kd = 9e-8 N m s/rad. In ``servo`` mode the same law is expressed as the

@@ -8,7 +8,7 @@ The reference is theta*(t) = eta + s(t) Re[a theta_hat e^{j w t}] with the ampli
 nominal posture without a jump. The feedforward torque is the exact inverse dynamics of the
 model along theta*(t) (eq. 1 for the nonlinear body, eq. 3 for the bilinear one), projected on
 the actuated joints with pinv(B_a) (exact for a gait the actuated joints can produce, e.g. the
-mirror-symmetric ones with all joints actuated, DESIGN.md section 7).
+mirror-symmetric ones with all joints actuated, docs/physics.md §7).
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ For a bilinear model (eq. 3) at a nominal posture with v_o = v_x e_1 and a Table
       X_w = [P_w; T]* Pi(jw) [P_w; T],
       Y_w = P_w* (j (w / v_x)(Lam_1 - Lam_1^T) - 2 C_1) P_w / (4 a_1).
 
-  (v_o in Y is the scalar v_x, DESIGN.md section 3 item 6.)  With theta_hat = P q the velocity
+  (v_o in Y is the scalar v_x, docs/physics.md §3 item 6.)  With theta_hat = P q the velocity
   constraint of eq. (6) in phasor form, (2 a_1 + theta_hat* C_1 theta_hat) v_x +
   Re[(jw theta_hat)* Lam_1 theta_hat] = 0, is exactly q* Y_w q = 1.
 * Lemma 2 at fixed w: lambda(w) = max{lambda : X_w - lambda Y_w >= 0}.
@@ -21,7 +21,7 @@ For a bilinear model (eq. 3) at a nominal posture with v_o = v_x e_1 and a Table
   X_w + eps P*P with eps = (1 - beta) / beta; the optimal amplitude is d gamma / d eps, which is
   nonincreasing in eps (gamma is concave in eps). We find the largest beta (smallest eps) whose
   optimum satisfies ||theta_hat||^2 <= bound by a bracketed search on log eps = -log(beta / (1 -
-  beta)) (beta sits within 1e-4..1e-6 of 1, DESIGN.md section 5), keeping the feasible side of
+  beta)) (beta sits within 1e-4..1e-6 of 1, docs/physics.md §5), keeping the feasible side of
   the bracket, so a jump of the optimum to another branch is never taken.
 
 Numerics: the sweep and the refinement never form P, X, Y in the q coordinates. They work in an
@@ -31,7 +31,7 @@ For spring-free bodies (the straight chain, K = 0) P is badly conditioned at low
 at 0.05 rad/s for 50 links) and P*QP there spans ~1e19 in magnitude: its small eigenvalues are
 rounding noise, and whitening them with R^-1 (P = QR) produced spurious feasible zero-cost gaits.
 
-Conventions (DESIGN.md section 2): z* Pi z = 2 x time average, so mean_cost = z* Pi_o z / 2.
+Conventions (docs/physics.md §2): z* Pi z = 2 x time average, so mean_cost = z* Pi_o z / 2.
 """
 
 from __future__ import annotations

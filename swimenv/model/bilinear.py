@@ -10,7 +10,7 @@ with J = J_eta, D = B D_J B^T + R_eta^T Gamma R_eta, K = B K_J B^T, E_theta := R
 L_vartheta = E_vartheta - E_0 (so L_vartheta e_i = Lam_i vartheta), and C_vartheta the
 second-order expansion of N_theta^T Gamma N_theta.
 
-Nothing here is re-typed from the appendix (whose bilinear formulas are garbled, DESIGN.md
+Nothing here is re-typed from the appendix (whose bilinear formulas are garbled, docs/physics.md
 section 3 item 7). Every coefficient is a derivative of :class:`~swimenv.model.chain.Chain`'s
 functions at eta:
 

@@ -2,7 +2,7 @@
 
 The default body is the paper's medium-size leech: n = 18 identical links, total mass
 m = 1.1 g, total length l = 107.3 mm, resistive-force drag c_n,i = 0.8 l_i and
-c_t,i = 0.1 l_i (N s/m, with l_i the *half*-length of link i, DESIGN.md section 3 item 4),
+c_t,i = 0.1 l_i (N s/m, with l_i the *half*-length of link i, docs/physics.md §3 item 4),
 m_i = m / n, l_i = l / (2 n), J_i = m_i l_i^2 / 3 and no joint damping.
 
 All values are SI. Per-link arrays may be given instead of the uniform defaults.

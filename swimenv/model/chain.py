@@ -1,6 +1,6 @@
 """Kinematics and the nonlinear equations of motion (1) of the planar n-link chain.
 
-Notation follows the paper's appendix (with the typos of DESIGN.md section 3 fixed):
+Notation follows the paper's appendix (with the typos of docs/physics.md §3 fixed):
 
 * ``theta`` (n,) absolute link angles, ``v`` (2,) velocity of the centre of mass.
 * A, B (n x (n-1)): ``A.T`` sums neighbouring entries, ``B.T`` differences them, so

@@ -1,6 +1,6 @@
 """An O(n) alternative to the dense theta_ddot solve of :meth:`Chain.accelerations` (not wired in).
 
-The mass matrix has the structure (appendix, DESIGN.md 6)
+The mass matrix has the structure (appendix, docs/physics.md §6)
 
     J_theta = J + S H S + C H C = J + U W^-1 U^T,   U = [S L A, C L A] (n x 2(n-1)),
     W = blockdiag(T, T),  T = B^T M^-1 B  (tridiagonal),

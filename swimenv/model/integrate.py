@@ -220,7 +220,7 @@ def nonlinear_velocity_terms(chain: Chain) -> VelocityTerms:
 
 def enforced_gait(chain: Chain, eta, theta_hat, omega: float, *, periods: float = 20.0,
                   steps_per_period: int = 2000, v0=None, terms: VelocityTerms | None = None) -> EnforcedGait:
-    """The paper's enforced-gait simulation (DESIGN.md section 3 item 9).
+    """The paper's enforced-gait simulation (docs/physics.md §3 item 9).
 
     theta(t) = eta + Re[theta_hat e^{j omega t}] is prescribed and only the velocity equation
     m v_dot + a(theta, theta_dot) + C(theta) v = 0 is integrated (RK4, fixed step).
