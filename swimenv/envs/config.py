@@ -18,7 +18,7 @@ from swimenv.costs import COST_NAMES
 from swimenv.model.body import parse_actuated
 from swimenv.model.contact import TaskRules
 
-__all__ = ["SwimmerConfig", "KWARG_BOUNDS", "DEFAULT_CONTROL_DT", "MAX_RK4_STEP", "ACTION_MODES", "DYNAMICS",
+__all__ = ["SwimmerConfig", "SwimmerArgumentTypeError", "KWARG_BOUNDS", "DEFAULT_CONTROL_DT", "MAX_RK4_STEP", "ACTION_MODES", "DYNAMICS",
            "BACKENDS", "numba_available"]
 
 # Defaults per action mode, chosen from benchmarks/control_period_study.py (README): a torque held
@@ -78,12 +78,32 @@ KWARG_BOUNDS: dict[str, tuple[float, float]] = {
 }
 
 
+class SwimmerArgumentTypeError(TypeError, ValueError):
+    """A swimmer env argument of the wrong type (``b'1'``, ``np.True_``, ``1j``, an array for a
+    scalar, ...). A ``TypeError``, and a ``ValueError`` too, so code that catches the env's
+    ``ValueError`` for bad arguments keeps catching it."""
+
+
+def real_scalar(v) -> float | None:
+    """``float(v)`` for a real number (int, float, numpy integer / floating, or a 0-d array of
+    those); None for anything else: bool, ``np.bool_``, complex, str, bytes, arrays, objects."""
+    if isinstance(v, np.ndarray):
+        if v.ndim != 0 or v.dtype.kind not in "iuf":
+            return None
+        v = v[()]
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        return None
+    return float(v)
+
+
 def _short(v) -> str:
     """A value for an error message, cut to 80 characters (an array prints its type and shape)."""
     if isinstance(v, np.ndarray):
         return f"an array of shape {v.shape}"
     r = repr(v)
-    return r if len(r) <= 80 else r[:77] + "..."
+    r = r if len(r) <= 80 else r[:77] + "..."
+    t = type(v).__name__
+    return r if t in ("int", "float", "str", "NoneType") else f"{r} ({t})"
 
 
 @dataclass(frozen=True)
@@ -132,7 +152,10 @@ class SwimmerConfig:
 
         def choice(name, options, lower=False):
             v = getattr(self, name)
-            if not isinstance(v, str) or (v.lower() if lower else v) not in options:
+            if not isinstance(v, str):
+                raise SwimmerArgumentTypeError(f"{name} must be a string, one of {', '.join(map(repr, options))}, "
+                                               f"got {_short(v)}")
+            if (v.lower() if lower else v) not in options:
                 raise ValueError(f"{name} must be one of {', '.join(map(repr, options))}, got {_short(v)}")
             return v.lower() if lower else v
 
@@ -142,19 +165,18 @@ class SwimmerConfig:
                 return None
             lo, hi = B[name]
             rng = f"[{lo:g}, {hi:g}]" if allow_zero or lo > 0 else f"({lo:g}, {hi:g}]"
-            if isinstance(v, (bool, np.bool_, str, bytes)) or np.ndim(v) != 0:
-                raise ValueError(f"{name} must be a number in {rng}, got {_short(v)}")
-            try:
-                x = float(v)
-            except (TypeError, ValueError):
-                raise ValueError(f"{name} must be a number in {rng}, got {_short(v)}") from None
+            x = real_scalar(v)
+            if x is None:
+                raise SwimmerArgumentTypeError(f"{name} must be a real number in {rng}, got {_short(v)}")
             if not (math.isfinite(x) and lo <= x <= hi and (x > 0 or allow_zero or lo > 0)):
                 raise ValueError(f"{name} must be a finite number in {rng}, got {_short(v)}")
             return x
 
         def integer(name, value):
             lo, hi = B[name]
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+                raise SwimmerArgumentTypeError(f"{name} must be an integer in [{lo}, {hi}], got {_short(value)}")
+            if not lo <= value <= hi:
                 raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {_short(value)}")
             return int(value)
 
@@ -163,13 +185,13 @@ class SwimmerConfig:
         choice("dynamics", DYNAMICS)
         choice("action_mode", ACTION_MODES)
         if self.backend is not None and not isinstance(self.backend, str):
-            raise ValueError(f"backend must be a string or None, got {_short(self.backend)}")
+            raise SwimmerArgumentTypeError(f"backend must be one of {BACKENDS} or None, got {_short(self.backend)}")
         lo_v, hi_v = B["target_speed"]
         v = self.target_speed
-        try:
-            ts = float(v) if not isinstance(v, (bool, np.bool_, str, bytes)) and np.ndim(v) == 0 else math.nan
-        except (TypeError, ValueError):
-            ts = math.nan
+        ts = real_scalar(v)
+        if ts is None:
+            raise SwimmerArgumentTypeError(f"target_speed must be a real signed speed with {lo_v:g} <= |v| <= "
+                                           f"{hi_v:g} m/s, got {_short(v)}")
         if not (math.isfinite(ts) and lo_v <= abs(ts) <= hi_v):
             raise ValueError(f"target_speed must be a signed speed with {lo_v:g} <= |v| <= {hi_v:g} m/s, got {_short(v)}")
         s("target_speed", ts)
@@ -178,7 +200,7 @@ class SwimmerConfig:
         if not (a is None or isinstance(a, str) or (isinstance(a, (list, tuple, np.ndarray)) and np.ndim(a) == 1
                                                       and all(isinstance(i, (int, np.integer))
                                                               and not isinstance(i, (bool, np.bool_)) for i in a))):
-            raise ValueError(f"actuated must be 'all', 'odd', 'even', '1,5,9' (1-based) or a list of 0-based "
+            raise SwimmerArgumentTypeError(f"actuated must be 'all', 'odd', 'even', '1,5,9' (1-based) or a list of 0-based "
                              f"joint indices, got {_short(a)}")
         s("actuated", parse_actuated(a, self.n_links))
         dt = DEFAULT_CONTROL_DT[self.action_mode] if self.control_dt is None else num("control_dt")
@@ -201,12 +223,11 @@ class SwimmerConfig:
             lo, hi = B["torque_limit"]
             msg = (f"torque_limit must be a value in ({lo:g}, {hi:g}] N m or one per actuated joint "
                    f"({len(self.actuated)}), got {_short(lim)}")
-            if isinstance(lim, (str, bytes, bool, dict)) or (np.ndim(lim) == 0 and not isinstance(lim, (int, float, np.number))):
-                raise ValueError(msg)
-            try:
-                lim = np.asarray(lim, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(msg) from None
+            if isinstance(lim, np.ma.MaskedArray) or (real_scalar(lim) is None and not (
+                    isinstance(lim, (list, tuple, np.ndarray)) and np.ndim(lim) == 1
+                    and all(real_scalar(x) is not None for x in lim))):
+                raise SwimmerArgumentTypeError(msg)
+            lim = np.asarray(lim, dtype=float)
             if lim.ndim == 0:
                 lim = np.full(len(self.actuated), float(lim))
             if lim.shape != (len(self.actuated),) or not np.all(np.isfinite(lim)) or np.any(lim <= lo) \
@@ -224,46 +245,53 @@ class SwimmerConfig:
             s(name, num(name, optional=True))
         for name in ("contact_clearance", "speed_tau"):  # their ranges are checked below
             v = getattr(self, name, None)
-            if v is not None and (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
-                                                                                          np.floating))):
-                raise ValueError(f"{name} must be a number or None, got {_short(v)}")
+            if v is not None and real_scalar(v) is None:
+                raise SwimmerArgumentTypeError(f"{name} must be a real number or None, got {_short(v)}")
 
         # the task's rules (shared with the gait optimisers, swimenv.model.contact.TaskRules)
         if self.contact_clearance is not None:
             cc = self.contact_clearance
-            if isinstance(cc, (bool, str)) or np.ndim(cc) != 0:
-                raise ValueError(f"contact_clearance must be a distance in [0, 1] m or None, got {cc!r}")
-            s("contact_clearance", TaskRules(contact_clearance=float(cc)).contact_clearance)
+            s("contact_clearance", TaskRules(contact_clearance=real_scalar(cc)).contact_clearance)
         if self.speed_tau is not None:
             tau = self.speed_tau
-            if isinstance(tau, (bool, str)) or np.ndim(tau) != 0 or not (math.isfinite(float(tau))
-                                                                           and 1e-4 <= float(tau) <= 1e3):
-                raise ValueError(f"speed_tau must be a time constant in [1e-4, 1e3] s or None, got {tau!r}")
-            s("speed_tau", float(tau))
+            tau = real_scalar(tau)
+            if not (math.isfinite(tau) and 1e-4 <= tau <= 1e3):
+                raise ValueError(f"speed_tau must be a time constant in [1e-4, 1e3] s or None, got {_short(tau)}")
+            s("speed_tau", tau)
 
         # the per-stroke gait interface (action_mode="gait", swimenv.envs.gait_mode)
         k = self.gait_harmonics
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= 8:
+        if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)):
+            raise SwimmerArgumentTypeError(f"gait_harmonics must be an integer in 1..8, got {_short(k)}")
+        if not 1 <= k <= 8:
             raise ValueError(f"gait_harmonics must be an integer in 1..8, got {k!r}")
         s("gait_harmonics", int(k))
         amp = self.joint_limit if self.gait_amplitude is None else self.gait_amplitude
-        if isinstance(amp, (bool, str)) or np.ndim(amp) != 0 or not (math.isfinite(float(amp))
-                                                                       and 0 < float(amp) <= 2 * math.pi):
-            raise ValueError(f"gait_amplitude must be a phasor bound in (0, 2 pi] rad or None (the joint limit), "
-                             f"got {self.gait_amplitude!r}")
-        s("gait_amplitude", float(amp))
+        amp_x = real_scalar(amp)
+        amp_msg = (f"gait_amplitude must be a real phasor bound in (0, 2 pi] rad or None (the joint limit), "
+                   f"got {_short(self.gait_amplitude)}")
+        if amp_x is None:
+            raise SwimmerArgumentTypeError(amp_msg)
+        if not (math.isfinite(amp_x) and 0 < amp_x <= 2 * math.pi):
+            raise ValueError(amp_msg)
+        s("gait_amplitude", amp_x)
         fr = self.gait_omega_range
-        if isinstance(fr, (bool, str)) or np.ndim(fr) != 0 or not (math.isfinite(float(fr)) and 1 < float(fr) <= 100):
+        fr_x = real_scalar(fr)
+        if fr_x is None:
+            raise SwimmerArgumentTypeError(f"gait_omega_range must be a real factor in (1, 100], got {_short(fr)}")
+        if not (math.isfinite(fr_x) and 1 < fr_x <= 100):
             raise ValueError(f"gait_omega_range must be a factor in (1, 100], got {fr!r}")
-        s("gait_omega_range", float(fr))
-        if self.gait_center not in ("zero", "paper"):
-            raise ValueError(f"gait_center must be 'zero' (a = 0 is no stroke) or 'paper' (a = 0 is the paper's "
-                             f"optimal gait), got {self.gait_center!r}")
+        s("gait_omega_range", fr_x)
+        gc = self.gait_center
+        if not isinstance(gc, str) or gc not in ("zero", "paper"):
+            err = ValueError if isinstance(gc, str) else SwimmerArgumentTypeError
+            raise err(f"gait_center must be the string 'zero' (a = 0 is no stroke) or 'paper' (a = 0 is the paper's "
+                      f"optimal gait), got {_short(gc)}")
 
         # the simulation backend (issue 9): the compiled control step whenever numba imports
         if self.backend is None:
             s("backend", "numba" if numba_available() else "numpy")
-        elif self.backend not in BACKENDS:
+        elif self.backend not in BACKENDS:  # a string (checked above)
             raise ValueError(f"backend must be one of {BACKENDS} or None, got {self.backend!r}")
         elif self.backend == "numba" and not numba_available():  # pragma: no cover
             raise ValueError("backend='numba' needs numba (pip install numba); use backend='numpy'")

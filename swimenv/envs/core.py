@@ -131,6 +131,7 @@ class SwimmerCore:
             np.ones(2) if self.clock_omega is not None else np.zeros(0),
         ])
         self.obs_high = hi.astype(np.float32)
+        self._obs_low = -self.obs_high
         # per-component noise scale: rad, omega_gait rad/s, |v_target| m/s, rad, 1
         sc = np.concatenate([
             np.ones(n - 1), np.full(n, m.gait_omega), np.full(4, self.target), [1.0],
@@ -156,6 +157,7 @@ class SwimmerCore:
                 except ImportError:  # pragma: no cover
                     pass
         self._acc = acc
+        self._finish = self._observe_c = None  # the compiled bookkeeping (set by _compiled_step)
         self._kernel = self._compiled_step() if cfg.backend == "numba" else None
         N = self.num_envs
         self.y = np.zeros((N, 2 * n + 4))
@@ -171,7 +173,7 @@ class SwimmerCore:
 
     def __getstate__(self):
         d = self.__dict__.copy()
-        for k in ("model", "chain", "_acc", "cost", "_min_clearance", "_kernel"):
+        for k in ("model", "chain", "_acc", "cost", "_min_clearance", "_kernel", "_finish", "_observe_c"):
             d.pop(k, None)
         return d
 
@@ -300,6 +302,25 @@ class SwimmerCore:
             return cm.min_clearance(asc(theta), vec_clear)
 
         self._min_clearance = clearance
+        # the bookkeeping after the substep loop and the observation, one compiled call each
+        sgn = float(self.direction[0])
+        fsc = np.array([self.dt, self.speed_alpha, sgn, self.clearance], dtype=float)
+        finish_kernel, observe_kernel = cm.finish_step, cm.observe
+
+        def finish(y0, y, alive, div_now):
+            return finish_kernel(y0, y, alive, div_now, self.vbar_last, self.vbar_inner, self.com0, vec, fsc)
+
+        phi_eta = np.ascontiguousarray(self.phi_eta, dtype=float)
+        scale = np.ascontiguousarray(self.obs_noise_scale, dtype=float)
+        hi = np.ascontiguousarray(self.obs_high)
+        clock = 0.0 if self.clock_omega is None else float(self.clock_omega)
+        no_noise = np.zeros((0, 0))
+
+        def observe(y, vb, t, noise=None):
+            return observe_kernel(y, vb, t, phi_eta, vec, no_noise if noise is None else noise, scale, hi, sgn, clock)
+
+        self._finish = finish
+        self._observe_c = observe
         return step
 
     def _substeps_numpy(self, y0, action, alive, prev_u, prev_valid):
@@ -367,6 +388,36 @@ class SwimmerCore:
         prev_u = np.where(alive[:, None], u_last, prev_u)
         return y, prev_u, prev_valid | alive, div_now, (power, pos_power, cost_rate)
 
+    def _finish_numpy(self, y0, y, alive, div_now):
+        """The bookkeeping of :meth:`step` after the substep loop, numpy (compiled twin:
+        ``swimenv.model.compiled.finish_step``): the self-contact check, the period's mean velocity,
+        the speed average, the distance and the heading. Updates ``contact``, ``vbar_last`` and
+        ``vbar_inner``; returns ``(contact_now, v_step, vbar, distance, heading)``."""
+        N, n, dt = self.num_envs, self.n, self.dt
+        contact_now = np.zeros(N, dtype=bool)
+        all_alive = bool(alive.all())
+        if self.clearance > 0.0:
+            check = alive & ~div_now
+            if all_alive and check.all():  # every body (the single env's usual step): no gather
+                contact_now = self._min_clearance(y[:, :n]) < self.clearance
+            else:
+                check = np.flatnonzero(check)
+                if check.size:
+                    contact_now[check] = self._min_clearance(y[check, :n]) < self.clearance
+            self.contact = self.contact | contact_now
+        com = y[:, 2 * n:2 * n + 2]
+        v_step = (com - y0[:, 2 * n:2 * n + 2]) / dt  # exact mean velocity over the period
+        # the reward's speed average (frequency-neutral, where the old one-nominal-period boxcar was
+        # not): w <- w + alpha (v_step - w), vbar <- vbar + alpha (w - vbar)
+        vbar, inner = speed_average_step(self.vbar_last, self.vbar_inner, v_step, self.speed_alpha)
+        if not all_alive:  # the bodies not stepped keep their average
+            inner = np.where(alive[:, None], inner, self.vbar_inner)
+            vbar = np.where(alive[:, None], vbar, self.vbar_last)
+        self.vbar_inner = inner
+        self.vbar_last = vbar
+        dist = (com - self.com0) @ self.direction
+        return contact_now, v_step, vbar, dist, self.heading()
+
     def step(self, action: np.ndarray, active: np.ndarray | None = None) -> dict:
         """Advance all bodies by one control period under actions in [-1, 1] (N, l), float64,
         already validated and clipped. Bodies with ``active == False`` are not advanced (their
@@ -374,7 +425,7 @@ class SwimmerCore:
 
         Returns a dict of (N,) arrays: reward, terminated, truncated, and the info quantities.
         """
-        cfg, n, N = self.cfg, self.n, self.num_envs
+        cfg = self.cfg
         dt = self.dt
         y0 = self.y
         dead = self.diverged | self.contact
@@ -390,20 +441,14 @@ class SwimmerCore:
         self.t = self.steps * dt
         # self-contact (the task's rule, swimenv.model.contact): non-adjacent link segments closer than
         # the clearance at the end of the period end the episode like a divergence
-        contact_now = np.zeros(N, dtype=bool)
-        if self.clearance > 0.0:
-            check = np.flatnonzero(alive & ~div_now)
-            if check.size:
-                contact_now[check] = self._min_clearance(y[check, :n]) < self.clearance
-            self.contact = self.contact | contact_now
-        com = y[:, 2 * n:2 * n + 2]
-        v_step = (com - y0[:, 2 * n:2 * n + 2]) / dt  # exact mean velocity over the period
-        # the reward's speed average (frequency-neutral, where the old one-nominal-period boxcar was
-        # not): w <- w + alpha (v_step - w), vbar <- vbar + alpha (w - vbar)
-        vbar, inner = speed_average_step(self.vbar_last, self.vbar_inner, v_step, self.speed_alpha)
-        self.vbar_inner = np.where(alive[:, None], inner, self.vbar_inner)
-        vbar = np.where(alive[:, None], vbar, self.vbar_last)
-        self.vbar_last = vbar
+        if self._finish is not None:  # compiled: contact, mean velocity, speed average, distance, heading
+            contact_now, v_step, vbar, inner, dist, heading = self._finish(y0, y, alive, div_now)
+            if self.clearance > 0.0:
+                self.contact = self.contact | contact_now
+            self.vbar_inner = inner
+            self.vbar_last = vbar
+        else:
+            contact_now, v_step, vbar, dist, heading = self._finish_numpy(y0, y, alive, div_now)
         # reward
         v_target = self.direction * self.target
         err = (vbar - v_target) / self.target
@@ -415,15 +460,16 @@ class SwimmerCore:
         remaining = self.max_steps - self.steps + 1  # includes this step
         r = np.where(terminated, -cfg.reward_floor * remaining, r)
         truncated = (self.steps >= self.max_steps) & ~terminated
-        dist = (com - self.com0) @ self.direction
+        if not np.isfinite(cost_rate).all():
+            cost_rate = np.where(np.isfinite(cost_rate), cost_rate, np.nan)
         info = {
-            "cost_rate": np.where(np.isfinite(cost_rate), cost_rate, np.nan),
+            "cost_rate": cost_rate,
             "v_x": v_step[:, 0],
             "v_y": v_step[:, 1],
             "power": power,
             "positive_power": pos_power,
             "distance": dist,
-            "heading": self.heading(),
+            "heading": heading,
             "diverged": self.diverged.copy(),
             "self_contact": self.contact.copy(),
             "time": self.t.copy(),
@@ -432,7 +478,9 @@ class SwimmerCore:
 
     # ----------------------------------------------------------------- observation
     def heading(self) -> np.ndarray:
-        return _wrap((self.y[:, :self.n] - self.eta).mean(axis=1))
+        """The heading error (N,): the mean link angle minus the nominal one, wrapped to [-pi, pi)."""
+        # np.add.reduce(x) / n is what x.mean() computes, without mean()'s Python layer
+        return _wrap(np.add.reduce(self.y[:, :self.n] - self.eta, axis=1) / self.n)
 
     def vbar(self) -> np.ndarray:
         """The reward's speed average (N, 2), global frame: a second-order exponential average of the
@@ -442,30 +490,44 @@ class SwimmerCore:
     def observe(self, rngs=None, idx: np.ndarray | None = None) -> np.ndarray:
         """Observations float32, clipped to the bounds, never NaN: (N, obs_dim), or the rows
         ``idx`` only. ``rngs`` (one Generator per row) draw the observation noise."""
+        # written into one buffer with out= (a handful of numpy calls: the single env's step pays
+        # for each call, not for the 40 numbers), or by one compiled call (backend "numba")
         n = self.n
-        rows = slice(None) if idx is None else np.asarray(idx)
-        y = self.y[rows]
-        th, dth, v = y[:, :n], y[:, n:2 * n], y[:, 2 * n + 2:]
-        d = self.direction
-        dperp = np.array([-d[1], d[0]])
-        vb = self.vbar_last[rows]
-        parts = [
-            th[:, :-1] - th[:, 1:] - self.phi_eta,
-            dth,
-            (v @ d)[:, None], (v @ dperp)[:, None],
-            (vb @ d)[:, None], (vb @ dperp)[:, None],
-            _wrap((th - self.eta).mean(axis=1))[:, None],
-        ]
+        if idx is None:
+            y, vb, t = self.y, self.vbar_last, self.t
+        else:
+            rows = np.asarray(idx)
+            y, vb, t = self.y[rows], self.vbar_last[rows], self.t[rows]
+        if self._observe_c is not None:
+            noise = None
+            if rngs is not None and self.cfg.obs_noise > 0:
+                noise = np.stack([rng.standard_normal(self.obs_dim) for rng in rngs])
+            return self._observe_c(y, vb, t, noise)
+        th = y[:, :n]
+        obs = np.empty((y.shape[0], self.obs_dim))
+        dphi = obs[:, :n - 1]
+        np.subtract(th[:, :-1], th[:, 1:], out=dphi)
+        np.subtract(dphi, self.phi_eta, out=dphi)
+        obs[:, n - 1:2 * n - 1] = y[:, n:2 * n]
+        # along / across the target direction d = (s, 0), s = +-1: v . d = s v_x and v . d_perp = s v_y
+        # (d_perp = (0, s)), exactly
+        s = self.direction[0]
+        np.multiply(y[:, 2 * n + 2:], s, out=obs[:, 2 * n - 1:2 * n + 1])
+        np.multiply(vb, s, out=obs[:, 2 * n + 1:2 * n + 3])
+        obs[:, 2 * n + 3] = _wrap(np.add.reduce(th - self.eta, axis=1) / n)  # the heading
         if self.clock_omega is not None:
-            ph = self.clock_omega * self.t[rows]
-            parts += [np.sin(ph)[:, None], np.cos(ph)[:, None]]
-        obs = np.concatenate(parts, axis=1)
+            ph = self.clock_omega * t
+            obs[:, 2 * n + 4] = np.sin(ph)
+            obs[:, 2 * n + 5] = np.cos(ph)
         if rngs is not None and self.cfg.obs_noise > 0:
             noise = np.stack([rng.standard_normal(self.obs_dim) for rng in rngs])
             obs = obs + noise * self.obs_noise_scale
-        obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
-        hi = self.obs_high
-        return np.clip(obs.astype(np.float32), -hi, hi)
+        if not np.isfinite(obs).all():
+            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        out = obs.astype(np.float32)
+        np.maximum(out, self._obs_low, out=out)  # np.clip(out, -hi, hi)
+        np.minimum(out, self.obs_high, out=out)
+        return out
 
 
 class CoreProperties:

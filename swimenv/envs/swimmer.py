@@ -15,20 +15,64 @@ from swimenv.envs.render import RENDER_MODES, SwimmerRenderer
 __all__ = ["SwimmerEnv", "validate_actions"]
 
 
-def validate_actions(action, shape: tuple[int, ...]) -> np.ndarray:
+class ActionTypeError(TypeError, ValueError):
+    """An action of the wrong type (complex, strings, a masked array, objects): a ``TypeError``, and a
+    ``ValueError`` as every other bad action is, so callers that catch ``ValueError`` keep working."""
+
+
+_REAL_KINDS = frozenset("iuf")
+
+
+def validate_actions(action, shape: tuple[int, ...], what: str | None = None) -> np.ndarray:
     """Actions as float64 of exactly ``shape`` (never reshaped), clipped to [-1, 1].
 
-    :raises ValueError: not numeric, another shape (a transposed batch too), or a NaN / infinite entry.
+    Only real numbers are actions: a float or integer array (or a list of Python numbers). Complex
+    values (whose imaginary part would be dropped), strings (``"0.5"``), booleans, objects and
+    masked arrays (whose mask would be dropped) are refused.
+
+    :param what: how the expected shape comes about (the action mode and its sizes), for the message.
+    :raises ActionTypeError: (a ``TypeError`` and a ``ValueError``) not an array of real numbers.
+    :raises ValueError: another shape (a transposed batch too), or a NaN / infinite entry.
     """
-    try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"action must be a numeric array of shape {shape}, got {type(action).__name__}") from None
-    if a.shape != tuple(shape):
-        raise ValueError(f"action must have shape {tuple(shape)}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    shape = tuple(shape)
+    if type(action) is np.ndarray and action.dtype.kind == "f":  # the common case, checked cheaply
+        a = action
+    else:
+        if isinstance(action, np.ma.MaskedArray):
+            raise ActionTypeError(f"action must be a plain array of real numbers of shape {shape}, got a masked "
+                                  "array (its mask would be ignored): pass np.ma.filled(action, fill) instead")
+        try:
+            a = np.asarray(action)
+        except (TypeError, ValueError):  # ragged nesting
+            raise ActionTypeError(f"action must be an array of real numbers of shape {shape}, got "
+                                  f"{type(action).__name__}") from None
+        if a.dtype.kind not in _REAL_KINDS:
+            kind = {"c": "complex numbers (the imaginary part would be dropped)", "U": "strings", "S": "bytes",
+                    "b": "booleans", "O": "Python objects"}.get(a.dtype.kind, f"dtype {a.dtype}")
+            raise ActionTypeError(f"action must be an array of real numbers (float or int) of shape {shape}, "
+                                  f"got {kind}")
+    if a.shape != shape:
+        extra = f" for {what}" if what else ""
+        raise ValueError(f"action must have shape {shape}{extra}, got {a.shape}")
+    a = a.astype(np.float64)  # a copy: the caller's array is never touched
+    m = np.maximum.reduce(np.abs(a), axis=None)  # NaN if any entry is NaN
+    if not m < np.inf:
         raise ValueError("action contains NaN or infinite values")
-    return np.clip(a, -1.0, 1.0)
+    if m > 1.0:  # np.clip(a, -1, 1), only when needed
+        np.minimum(np.maximum(a, -1.0, out=a), 1.0, out=a)
+    return a
+
+
+def action_shape_note(config, core) -> str:
+    """Where an env's action size comes from, for shape errors: the action mode and its sizes."""
+    mode = config.action_mode
+    if mode == "gait":
+        K, nj = int(config.gait_harmonics), int(getattr(core, "n_joints_actuated", 0))
+        return (f"action_mode='gait' (2 K l + 1 = {core.l} entries: gait_harmonics K = {K}, l = {nj} joints, "
+                "one decision per stroke)")
+    if mode in ("torque", "servo"):
+        return f"action_mode={mode!r} (one entry per actuated joint: {core.l})"
+    return f"action_mode={mode!r} ({core.l} entries)"
 
 
 def validate_seed(seed, n: int | None = None) -> None:
@@ -73,10 +117,11 @@ def validate_options(options, allowed: tuple[str, ...]) -> dict[str, Any]:
 
 
 def _scalar_info(info: dict, i: int) -> dict[str, Any]:
+    """Entry ``i`` of each (N,) info array as a Python bool (bool arrays) or float (the rest)."""
     out = {}
     for k, v in info.items():
-        x = v[i]
-        out[k] = bool(x) if isinstance(x, (bool, np.bool_)) else float(x)
+        x = v.item(i)
+        out[k] = x if x.__class__ is bool else float(x)
     return out
 
 
@@ -267,9 +312,11 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `backend`         | str           | `None`        | `"numba"`: the compiled control step (:mod:`swimenv.model.compiled`, default when numba imports); `"numpy"`: the reference code; they agree to ~1e-11 |
     | `render_mode`     | str           | `None`        | `"rgb_array"` (and `"human"` where a display exists) |
 
-    Every argument is checked at ``make()``: a wrong type or a value outside its range raises
-    ``ValueError`` naming the argument and its range (``swimenv.envs.core.KWARG_BOUNDS``). The
-    ranges keep a step bounded in time and memory and every reward and info finite:
+    Every argument is checked at ``make()``: a value outside its range raises ``ValueError`` naming
+    the argument and its range (``swimenv.envs.config.KWARG_BOUNDS``); a value of the wrong type
+    (``b"1"``, ``np.True_``, ``1j``, an array for a scalar or a string) raises
+    ``swimenv.envs.config.SwimmerArgumentTypeError``, a ``TypeError`` that is also a ``ValueError``.
+    The ranges keep a step bounded in time and memory and every reward and info finite:
 
     | Parameter | Allowed | Parameter | Allowed |
     |-----------|---------|-----------|---------|
@@ -284,11 +331,24 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `max_rate` | (0, 1e4] rad/s | `max_speed` | (0, 100] m/s |
     | `phase_clock` | None, "gait", [1e-2, 1e4] rad/s | `c_ref` | None or [1e-30, 1e30] |
     | `gait_omega` | None or [1e-2, 1e4] rad/s | `cost`, `dynamics`, `action_mode` | the names above |
+    | `contact_clearance` | None or [0, 1] m | `speed_tau` | None or [1e-4, 1e3] s |
+    | `gait_harmonics` | int in [1, 8] | `gait_amplitude` | None or (0, 2 pi] rad |
+    | `gait_omega_range` | (1, 100] | `gait_center` | "zero", "paper" |
+    | `num_envs` (vector env) | int in [1, 65536] | `backend` | None, "numba", "numpy" |
+
+    The largest sizes stay within memory and minutes: ``n_links = 100`` builds in ~5 s (the gait
+    solve; warm numba cache) and a step takes milliseconds; ``num_envs = 65536`` bodies of 100 links
+    hold 1.0 GB and step (torque) in ~12 s on one core. ``num_envs`` is bounded in the native vector
+    env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``, the default for these ids);
+    Gymnasium's ``"sync"`` / ``"async"`` modes build one single env per sub-env themselves.
 
     ``reset(seed=...)`` takes None or an int >= 0 (the vector env also a list of them, one per
     body), ``reset(options=...)`` None or a dict with ``from_rest`` (a bool; the vector env also
     ``reset_mask``, a bool array); anything else raises ``TypeError`` / ``ValueError``. An action
-    must have exactly the action space's shape (a vector env's (N, l), never reshaped).
+    must have exactly the action space's shape (a vector env's (N, l), never reshaped) and hold
+    real numbers (float or int): complex values, strings, booleans, objects and masked arrays
+    raise ``swimenv.envs.swimmer.ActionTypeError`` (a ``TypeError`` and a ``ValueError``); a shape
+    error names the action mode and the sizes the shape comes from.
 
     With rl-zoo: ``python -m rl_zoo3.train --algo ppo --env swimenv/Jellyfish-v0
     --gym-packages swimenv`` (the package registers its ids on import).
@@ -326,6 +386,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
         self._renderer: SwimmerRenderer | None = None
         self._from_rest = False
         self._needs_reset = True
+        self._action_shape = (self.core.l,)
+        self._action_note = action_shape_note(self.config, self.core)
 
     # ----------------------------------------------------------------- properties for experts / evaluation
     @property
@@ -368,7 +430,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
         if self._needs_reset:
             raise RuntimeError("call reset() before step(): the episode has not started or has ended "
                                "(terminated or truncated)")
-        a = validate_actions(action, (self.core.l,))
+        a = validate_actions(action, self._action_shape, self._action_note)
         out = self.core.step(a[None])
         obs = self.core.observe([self.np_random])[0]
         info = _scalar_info(out["info"], 0)

@@ -25,12 +25,18 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from swimenv.envs.config import SwimmerArgumentTypeError
 from swimenv.envs.core import CoreProperties, SwimmerConfig
 from swimenv.envs.gait_mode import make_core
 from swimenv.envs.render import SwimmerRenderer
-from swimenv.envs.swimmer import validate_actions, validate_options, validate_seed
+from swimenv.envs.swimmer import action_shape_note, validate_actions, validate_options, validate_seed
 
-__all__ = ["SwimmerVectorEnv"]
+__all__ = ["SwimmerVectorEnv", "MAX_NUM_ENVS"]
+
+# The largest batch. Measured at 65,536 bodies (one process, loaded 2-core machine): n_links = 18,
+# peak memory 0.44 GB, reset 7 s, a torque step 1.4-2 s; n_links = 100, 1.0 GB, a torque step 12 s
+# (a servo step, 20 RK4 substeps, about 20x the kernel's share). 10**8 bodies would need ~30 GB (issue 19).
+MAX_NUM_ENVS = 2 ** 16
 
 _INFO_KEYS = ("cost_rate", "v_x", "v_y", "power", "positive_power", "distance", "heading", "diverged", "self_contact",
               "time")
@@ -39,9 +45,13 @@ _INFO_KEYS = ("cost_rate", "v_x", "v_y", "power", "positive_power", "distance", 
 class SwimmerVectorEnv(CoreProperties, VectorEnv):
     """N swimmers as one batched computation; see :class:`~swimenv.envs.swimmer.SwimmerEnv`.
 
-    :param num_envs: number of bodies N.
+    :param num_envs: number of bodies N, an integer in [1, MAX_NUM_ENVS] (65,536: peak memory
+        0.44 GB at n_links = 18, 1.0 GB at n_links = 100, linear in N; a torque step of all of
+        them 2 s and 12 s).
     :param autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``SAME_STEP`` (or their
-        string values); ``DISABLED`` leaves resets to the caller (``reset(options={"reset_mask": m})``).
+        string values or names, in any case: ``"SameStep"``, ``"same_step"``); ``DISABLED`` leaves resets to the caller (``reset(options={"reset_mask": m})``),
+        and, like the single env, ``step()`` raises ``RuntimeError`` while a sub-env's episode has
+        ended and it has not been reset.
     :param render_mode: ``"rgb_array"``: ``render()`` returns a tuple of frames, one per sub-env.
     :param kwargs: the swimmer arguments (cost, dynamics, action_mode, backend, ...).
     """
@@ -50,9 +60,21 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **kwargs: Any) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        mode = AutoresetMode(autoreset_mode) if not isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
+        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)):
+            raise SwimmerArgumentTypeError(f"num_envs must be an integer in [1, {MAX_NUM_ENVS}], got {num_envs!r} "
+                                           f"({type(num_envs).__name__})")
+        if not 1 <= num_envs <= MAX_NUM_ENVS:
+            raise ValueError(f"num_envs must be an integer in [1, {MAX_NUM_ENVS}] (the bodies of one batched "
+                             f"computation; memory grows linearly with it), got {num_envs!r}")
+        if isinstance(autoreset_mode, AutoresetMode):
+            mode = autoreset_mode
+        else:
+            names = {k: m for m in AutoresetMode for k in (m.value.lower(), m.name.lower(),
+                                                          m.name.lower().replace("_", ""))}
+            mode = names.get(autoreset_mode.lower()) if isinstance(autoreset_mode, str) else None
+            if mode is None:
+                raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]} (or an "
+                                 f"AutoresetMode; any case, or its name), got {autoreset_mode!r}")
         self.metadata = dict(self.metadata, autoreset_mode=mode)
         self.autoreset_mode = mode
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -71,6 +93,8 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
         self._from_rest = False
         self._renderer: SwimmerRenderer | None = None
         self._all_true = np.ones(self.num_envs, dtype=bool)
+        self._action_shape = (self.num_envs, self.core.l)
+        self._action_note = f"{self.num_envs} sub-envs, " + action_shape_note(self.config, self.core)
 
     # ----------------------------------------------------------------- seeding
     def _seed_rngs(self, seed, idx: np.ndarray) -> None:
@@ -138,9 +162,16 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
     def step(self, actions):
         if self._rngs is None:
             raise RuntimeError("call reset() before step()")
-        a = validate_actions(actions, (self.num_envs, self.core.l))
+        a = validate_actions(actions, self._action_shape, self._action_note)
         core = self.core
         mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._prev_done.any():
+            # as the single env: an ended episode (terminated or truncated) is not stepped on
+            ended = np.flatnonzero(self._prev_done)
+            shown = ", ".join(map(str, ended[:10])) + (", ..." if ended.size > 10 else "")
+            raise RuntimeError(f"sub-env(s) {shown} ended their episode (terminated or truncated) and "
+                               "autoreset_mode is DISABLED: call reset(options={'reset_mask': mask}) for them "
+                               "before step()")
         if mode == AutoresetMode.NEXT_STEP:
             resetting = self._prev_done.copy()
             active = ~resetting
@@ -186,8 +217,8 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
                 for i in idx:
                     self._renderer.reset(int(i))
             return obs, reward, term, trunc, info
-        elif mode == AutoresetMode.DISABLED and done.any():
-            pass
+        if mode == AutoresetMode.DISABLED:
+            self._prev_done = done  # step() refuses until these are reset
         return obs, reward, term, trunc, self._with_masks(info)
 
     # ----------------------------------------------------------------- render / close

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["COST_CODES", "pack_chain", "pack_bilinear", "control_step", "derivative", "inverse_dynamics_nonlinear",
-           "inverse_dynamics_bilinear", "reference_states", "min_clearance"]
+           "inverse_dynamics_bilinear", "reference_states", "min_clearance", "finish_step", "observe"]
 
 _JIT = dict(cache=True, error_model="numpy", boundscheck=False, nogil=True)
 
@@ -303,91 +303,93 @@ def _deriv_bl(vec, mats, C1, C2, E0, C0, mass, act, y, u, dy, wk, n):
 # The nonlinear derivative's O(n) recurrences (the tridiagonal solves, the banded Cholesky) are
 # serial chains; one body leaves the core waiting on their latency. BLK bodies go through them
 # together (arrays (n, BLK), the body index innermost), so the chains run side by side in SIMD lanes.
+# The block's width nb <= BLK is a run-time argument: a single env's body goes through alone
+# (padding it to BLK bodies made 7/8 of its kernel time, issue 19).
 BLK = 8
 
 
 @njit(**_JIT)
-def _tri_solve2_b(vec, r1, r2, nj):
+def _tri_solve2_b(vec, r1, r2, nj, nb):
     tc = vec[_TC]
     ti = vec[_TINVD]
     for k in range(1, nj):
         t = tc[k - 1]
-        for b in range(BLK):
+        for b in range(nb):
             r1[k, b] -= t * r1[k - 1, b]
             r2[k, b] -= t * r2[k - 1, b]
     t = ti[nj - 1]
-    for b in range(BLK):
+    for b in range(nb):
         r1[nj - 1, b] *= t
         r2[nj - 1, b] *= t
     for k in range(nj - 2, -1, -1):
         t = ti[k]
         t2 = tc[k]
-        for b in range(BLK):
+        for b in range(nb):
             r1[k, b] = r1[k, b] * t - t2 * r1[k + 1, b]
             r2[k, b] = r2[k, b] * t - t2 * r2[k + 1, b]
 
 
 @njit(**_JIT)
-def _AtL2_b(vec, x1, x2, r1, r2, n):
+def _AtL2_b(vec, x1, x2, r1, r2, n, nb):
     l_ = vec[_L]
     for k in range(n - 1):
         la, lb = l_[k], l_[k + 1]
-        for b in range(BLK):
+        for b in range(nb):
             r1[k, b] = la * x1[k, b] + lb * x1[k + 1, b]
             r2[k, b] = la * x2[k, b] + lb * x2[k + 1, b]
 
 
 @njit(**_JIT)
-def _LA2_b(vec, q1, q2, o1, o2, n):
+def _LA2_b(vec, q1, q2, o1, o2, n, nb):
     l_ = vec[_L]
-    for b in range(BLK):
+    for b in range(nb):
         o1[0, b] = l_[0] * q1[0, b]
         o2[0, b] = l_[0] * q2[0, b]
     for i in range(1, n - 1):
         li = l_[i]
-        for b in range(BLK):
+        for b in range(nb):
             o1[i, b] = li * (q1[i - 1, b] + q1[i, b])
             o2[i, b] = li * (q2[i - 1, b] + q2[i, b])
-    for b in range(BLK):
+    for b in range(nb):
         o1[n - 1, b] = l_[n - 1] * q1[n - 2, b]
         o2[n - 1, b] = l_[n - 1] * q2[n - 2, b]
 
 
 @njit(**_JIT)
-def _F2_b(vec, x1, x2, o1, o2, r1, r2, n):
+def _F2_b(vec, x1, x2, o1, o2, r1, r2, n, nb):
     """o = F x for two blocks of vectors (see _F2)."""
-    _AtL2_b(vec, x1, x2, r1, r2, n)
-    _tri_solve2_b(vec, r1, r2, n - 1)
+    _AtL2_b(vec, x1, x2, r1, r2, n, nb)
+    _tri_solve2_b(vec, r1, r2, n - 1, nb)
     im = vec[_INVM]
-    for b in range(BLK):
+    for b in range(nb):
         o1[0, b] = r1[0, b] * im[0]
         o2[0, b] = r2[0, b] * im[0]
     for i in range(1, n - 1):
         mi = im[i]
-        for b in range(BLK):
+        for b in range(nb):
             o1[i, b] = (r1[i, b] - r1[i - 1, b]) * mi
             o2[i, b] = (r2[i, b] - r2[i - 1, b]) * mi
-    for b in range(BLK):
+    for b in range(nb):
         o1[n - 1, b] = -r1[n - 2, b] * im[n - 1]
         o2[n - 1, b] = -r2[n - 2, b] * im[n - 1]
 
 
 @njit(**_JIT)
-def _FT2_b(vec, x1, x2, o1, o2, r1, r2, n):
+def _FT2_b(vec, x1, x2, o1, o2, r1, r2, n, nb):
     """o = F^T x for two blocks of vectors."""
     im = vec[_INVM]
     for k in range(n - 1):
         ma, mb = im[k], im[k + 1]
-        for b in range(BLK):
+        for b in range(nb):
             r1[k, b] = x1[k, b] * ma - x1[k + 1, b] * mb
             r2[k, b] = x2[k, b] * ma - x2[k + 1, b] * mb
-    _tri_solve2_b(vec, r1, r2, n - 1)
-    _LA2_b(vec, r1, r2, o1, o2, n)
+    _tri_solve2_b(vec, r1, r2, n - 1, nb)
+    _LA2_b(vec, r1, r2, o1, o2, n, nb)
 
 
 @njit(**_JIT)
-def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
-    """DY = f(Y, U) of eq. (1) for BLK bodies (rows of Y (BLK, 2n+4), U (BLK, l)).
+def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass, nb):
+    """DY = f(Y, U) of eq. (1) for the first nb <= BLK bodies (rows of Y (BLK, 2n+4), U (BLK, l)).
 
     J_theta theta_ddot + G_theta theta_dot^2 + d + k + R^T Gamma (R theta_dot + N v) = B u and
     m v_dot + N^T Gamma (...) = 0, with F and H applied as O(n) solves and theta_ddot by Woodbury
@@ -397,28 +399,28 @@ def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
     th, dth, s, c, a1, a2, f1, f2 = W[0], W[1], W[2], W[3], W[4], W[5], W[6], W[7]
     r1, r2, fx, fy, g1, g2, rhs, dd = W[8], W[9], W[10], W[11], W[12], W[13], W[14], W[15]
     vx, vy, sfx, sfy, pv = v3[0], v3[1], v3[2], v3[3], v3[4]
-    for b in range(BLK):
+    for b in range(nb):
         for i in range(n):
             th[i, b] = Y[b, i]
             dth[i, b] = Y[b, n + i]
         vx[b] = Y[b, 2 * n + 2]
         vy[b] = Y[b, 2 * n + 3]
     for i in range(n):
-        for b in range(BLK):
+        for b in range(nb):
             s[i, b] = math.sin(th[i, b])
             c[i, b] = math.cos(th[i, b])
-        for b in range(BLK):
+        for b in range(nb):
             a1[i, b] = s[i, b] * dth[i, b]
             a2[i, b] = c[i, b] * dth[i, b]
     # link velocities E v + L_theta theta_dot: xd = vx + F (s dth), yd = vy - F (c dth)
-    _F2_b(vec, a1, a2, f1, f2, r1, r2, n)
+    _F2_b(vec, a1, a2, f1, f2, r1, r2, n, nb)
     ct, cn, cr = vec[_CT], vec[_CN], vec[_CR]
-    for b in range(BLK):
+    for b in range(nb):
         sfx[b] = 0.0
         sfy[b] = 0.0
     for i in range(n):
         cti, cni = ct[i], cn[i]
-        for b in range(BLK):
+        for b in range(nb):
             xd = vx[b] + f1[i, b]
             yd = vy[b] - f2[i, b]
             vt = c[i, b] * xd + s[i, b] * yd
@@ -429,36 +431,36 @@ def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
             fy[i, b] = s[i, b] * ft + c[i, b] * fn
             sfx[b] += fx[i, b]
             sfy[b] += fy[i, b]
-    _FT2_b(vec, fx, fy, g1, g2, r1, r2, n)  # on_theta = s F^T fx - c F^T fy + cr dth
+    _FT2_b(vec, fx, fy, g1, g2, r1, r2, n, nb)  # on_theta = s F^T fx - c F^T fy + cr dth
     for i in range(n):
-        for b in range(BLK):
+        for b in range(nb):
             w = dth[i, b] * dth[i, b]
             a1[i, b] = c[i, b] * w
             a2[i, b] = s[i, b] * w
     # Coriolis s H (c w) - c H (s w), H = L A T^-1 A^T L
-    _AtL2_b(vec, a1, a2, r1, r2, n)
-    _tri_solve2_b(vec, r1, r2, n - 1)
-    _LA2_b(vec, r1, r2, f1, f2, n)
+    _AtL2_b(vec, a1, a2, r1, r2, n, nb)
+    _tri_solve2_b(vec, r1, r2, n - 1, nb)
+    _LA2_b(vec, r1, r2, f1, f2, n, nb)
     for i in range(n):
         cri = cr[i]
-        for b in range(BLK):
+        for b in range(nb):
             on_theta = s[i, b] * g1[i, b] - c[i, b] * g2[i, b] + cri * dth[i, b]
             rhs[i, b] = -(s[i, b] * f1[i, b] - c[i, b] * f2[i, b]) - on_theta
     # springs and dampers B K_J B^T theta + B D_J B^T theta_dot: (B t)_i = t_i - t_{i-1}
     kj, dj = vec[_KJ], vec[_DJ]
-    for b in range(BLK):
+    for b in range(nb):
         pv[b] = 0.0
     for k in range(n - 1):
         kk, dk = kj[k], dj[k]
-        for b in range(BLK):
+        for b in range(nb):
             t = kk * (th[k, b] - th[k + 1, b]) + dk * (dth[k, b] - dth[k + 1, b])
             rhs[k, b] -= t - pv[b]
             pv[b] = t
-    for b in range(BLK):
+    for b in range(nb):
         rhs[n - 1, b] += pv[b]
     for a in range(act.shape[0]):  # + B_a u
         j = act[a]
-        for b in range(BLK):
+        for b in range(nb):
             rhs[j, b] += U[b, a]
             rhs[j + 1, b] -= U[b, a]
     # theta_ddot = J_theta^-1 rhs by Woodbury: (W + U^T J^-1 U) lam = U^T J^-1 rhs, unknowns
@@ -470,7 +472,7 @@ def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
         j = 2 * k
         wa, wb, ia, ib, la, lb, tdk = wv[k], wv[k + 1], ij[k], ij[k + 1], l_[k], l_[k + 1], td[k]
         tok = to[k - 1] if k > 0 else 0.0
-        for b in range(BLK):
+        for b in range(nb):
             s0, c0, s1, c1 = s[k, b], c[k, b], s[k + 1, b], c[k + 1, b]
             ws0 = wa * s0 * s0
             wc0 = wa * c0 * c0
@@ -495,7 +497,7 @@ def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
             lam[j + 1, b] = c0 * z0 + c1 * z1
     # Cholesky in band storage, L[j, j - d] = band[j, d], pivots kept as reciprocals
     for j in range(m):
-        for b in range(BLK):
+        for b in range(nb):
             l3 = band[j, 3, b] * band[j - 3, 0, b] if j >= 3 else 0.0
             l2 = 0.0
             if j >= 2:
@@ -516,7 +518,7 @@ def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
             band[j, 1, b] = l1
             band[j, 0, b] = 1.0 / math.sqrt(band[j, 0, b] - l3 * l3 - l2 * l2 - l1 * l1)
     for j in range(m):  # L x = b
-        for b in range(BLK):
+        for b in range(nb):
             acc = lam[j, b]
             if j >= 1:
                 acc -= band[j, 1, b] * lam[j - 1, b]
@@ -526,7 +528,7 @@ def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
                 acc -= band[j, 3, b] * lam[j - 3, b]
             lam[j, b] = acc * band[j, 0, b]
     for j in range(m - 1, -1, -1):  # L^T x = b
-        for b in range(BLK):
+        for b in range(nb):
             acc = lam[j, b]
             if j + 1 < m:
                 acc -= band[j + 1, 1, b] * lam[j + 1, b]
@@ -538,7 +540,7 @@ def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
     # theta_ddot = z - J^-1 U lam, (A lam)_i = lam_{i-1} + lam_i
     for i in range(n):
         li, iji = l_[i], ij[i]
-        for b in range(BLK):
+        for b in range(nb):
             als = 0.0
             alc = 0.0
             if i > 0:
@@ -548,7 +550,7 @@ def _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass):
                 als += lam[2 * i, b]
                 alc += lam[2 * i + 1, b]
             dd[i, b] = rhs[i, b] * iji - li * (s[i, b] * als + c[i, b] * alc) * iji
-    for b in range(BLK):
+    for b in range(nb):
         for i in range(n):
             DY[b, i] = dth[i, b]
             DY[b, n + i] = dd[i, b]
@@ -628,8 +630,9 @@ def _bad(y, n, max_rate, max_speed, joint_limit):
 def control_step(y0, action, alive, prev_u, prev_valid, vec, mats, C1, C2, E0, C0, act, jl, sc):
     """Advance N bodies by one control period (the substep loop of SwimmerCore.step, compiled).
 
-    Bodies go in blocks of BLK (the last block padded with copies of its last body, whose
-    results are dropped); everything but the nonlinear derivative runs body by body.
+    Bodies go in blocks of BLK (the last block, and a single body, as a shorter block: no padding);
+    everything but the nonlinear derivative runs body by body. Each body's arithmetic is the same
+    whatever the block's width, so a body's result does not depend on N or on its neighbours.
 
     :param y0: (N, 2n+4) states [theta, theta_dot, com, v] at the start of the period (not modified).
     :param action: (N, l) actions in [-1, 1].
@@ -679,8 +682,8 @@ def control_step(y0, action, alive, prev_u, prev_valid, vec, mats, C1, C2, E0, C
     servo = mode == 1
     for b0 in range(0, N, BLK):
         nb = min(BLK, N - b0)
-        for bb in range(BLK):
-            src = b0 + min(bb, nb - 1)
+        for bb in range(nb):
+            src = b0 + bb
             for a in range(l_):
                 SP[bb, a] = phi_eta_a[a] + action[src, a] * srange[a]
                 UC[bb, a] = action[src, a] * lim[a]
@@ -696,7 +699,7 @@ def control_step(y0, action, alive, prev_u, prev_valid, vec, mats, C1, C2, E0, C
             for st in range(4):
                 # the stage states: y, y + h/2 k1, y + h/2 k2, y + h k3 (non-finite entries -> 0)
                 fac = h if st == 3 else half
-                for bb in range(BLK):
+                for bb in range(nb):
                     if st == 0:
                         for i in range(ny):
                             YS[bb, i] = YB[bb, i]
@@ -710,13 +713,13 @@ def control_step(y0, action, alive, prev_u, prev_valid, vec, mats, C1, C2, E0, C
                         for a in range(l_):
                             US[st, bb, a] = UC[bb, a]
                 if dyn == 0:
-                    _deriv_nl_b(vec, YS, US[st], act, K[st], W, band, lam, v3, n, mass)
+                    _deriv_nl_b(vec, YS, US[st], act, K[st], W, band, lam, v3, n, mass, nb)
                 else:
-                    for bb in range(BLK):
+                    for bb in range(nb):
                         _deriv_bl(vec, mats, C1, C2, E0, C0, mass, act, YS[bb], US[st, bb], K[st, bb], wk, n)
-                for bb in range(BLK):
+                for bb in range(nb):
                     cst[st, bb], pst[st, bb], ppst[st, bb] = _integrands(cost, YS[bb], US[st, bb], eta, act, n)
-            for bb in range(BLK):
+            for bb in range(nb):
                 for i in range(ny):
                     YN[bb, i] = YB[bb, i] + h6 * (((K[0, bb, i] + 2.0 * K[1, bb, i]) + 2.0 * K[2, bb, i]) + K[3, bb, i])
                 # stage-weighted means over the substep
@@ -789,11 +792,10 @@ def derivative(y, u, vec, mats, C1, C2, E0, C0, act, dyn, mass):
         return out
     for b0 in range(0, N, BLK):
         nb = min(BLK, N - b0)
-        for bb in range(BLK):
-            src = b0 + min(bb, nb - 1)
-            Y[bb] = y[src]
-            U[bb] = u[src]
-        _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass)
+        for bb in range(nb):
+            Y[bb] = y[b0 + bb]
+            U[bb] = u[b0 + bb]
+        _deriv_nl_b(vec, Y, U, act, DY, W, band, lam, v3, n, mass, nb)
         for bb in range(nb):
             out[b0 + bb] = DY[bb]
     return out
@@ -886,56 +888,168 @@ def inverse_dynamics_bilinear(vt, dvt, ddvt, v, mats, kj, pinv):
 
 
 @njit(**_JIT)
+def _clearance_body(theta, vec, xs, ys, cx, cy, r1, r2, cs, sn, n):
+    """The smallest distance between non-adjacent link segments of one shape theta (n,)."""
+    l_ = vec[_L]
+    for i in range(n):
+        cs[i] = math.cos(theta[i])
+        sn[i] = math.sin(theta[i])
+    # link centres x = -F cos(theta), y = -F sin(theta) (centre of mass at the origin)
+    _F2(vec, cs, sn, cx, cy, r1, r2, n)
+    for i in range(n):
+        xs[i] = -cx[i] - l_[i] * cs[i]
+        ys[i] = -cy[i] - l_[i] * sn[i]
+    xs[n] = -cx[n - 1] + l_[n - 1] * cs[n - 1]
+    ys[n] = -cy[n - 1] + l_[n - 1] * sn[n - 1]
+    best = np.inf  # the smallest squared distance: sqrt is monotonic and correctly rounded, so
+    # sqrt(min d^2) is min sqrt(d^2) exactly, with one sqrt instead of one per pair
+    for i in range(n):
+        for j in range(i + 2, n):
+            p0x, p0y = xs[i], ys[i]
+            d1x, d1y = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
+            q0x, q0y = xs[j], ys[j]
+            d2x, d2y = xs[j + 1] - xs[j], ys[j + 1] - ys[j]
+            rx, ry = p0x - q0x, p0y - q0y
+            a = d1x * d1x + d1y * d1y
+            e = d2x * d2x + d2y * d2y
+            f = d2x * rx + d2y * ry
+            cc = d1x * rx + d1y * ry
+            bb = d1x * d2x + d1y * d2y
+            den = a * e - bb * bb
+            s = 0.0
+            if den > 1e-14 * a * e:
+                s = min(max((bb * f - cc * e) / den, 0.0), 1.0)
+            t = (bb * s + f) / e
+            if t < 0.0:
+                t = 0.0
+                s = min(max(-cc / a, 0.0), 1.0)
+            elif t > 1.0:
+                t = 1.0
+                s = min(max((bb - cc) / a, 0.0), 1.0)
+            dx = p0x + s * d1x - (q0x + t * d2x)
+            dy = p0y + s * d1y - (q0y + t * d2y)
+            d2 = dx * dx + dy * dy
+            if d2 < best:
+                best = d2
+    return math.sqrt(best)
+
+
+@njit(**_JIT)
 def min_clearance(theta, vec):
     """Smallest distance between non-adjacent link segments (links i, j >= i + 2), (N,) in m: the
     twin of :func:`swimenv.model.contact.min_clearance` (inf for n < 3)."""
     N, n = theta.shape
     out = np.empty(N)
-    l_ = vec[_L]
     xs = np.empty(n + 1)
     ys = np.empty(n + 1)
     cx, cy = np.empty(n), np.empty(n)
     r1, r2 = np.empty(n), np.empty(n)
     cs, sn = np.empty(n), np.empty(n)
     for b in range(N):
+        out[b] = _clearance_body(theta[b], vec, xs, ys, cx, cy, r1, r2, cs, sn, n)
+    return out
+
+
+# ----------------------------------------------------------------------------- the env's bookkeeping
+# What SwimmerCore.step does after the substep loop and SwimmerCore.observe, body by body in one
+# call each (the single env's step paid ~40 numpy calls for them, issue 19). The reward itself stays
+# in SwimmerCore.step (numpy). Same arithmetic as the numpy code, in the same order, except the
+# heading's mean: a sequential sum here, numpy's pairwise one there (they differ by ~1 ulp).
+@njit(**_JIT)
+def _heading(y, b, eta, n):
+    acc = 0.0
+    for i in range(n):
+        acc += y[b, i] - eta[i]
+    return (acc / n + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(**_JIT)
+def finish_step(y0, y, alive, div_now, vbar_last, vbar_inner, com0, vec, sc):
+    """The bookkeeping of a control period for N bodies after :func:`control_step`.
+
+    :param y0, y: (N, 2n+4) states at the start and the end of the period.
+    :param alive: (N,) bool, the bodies stepped; ``div_now`` (N,) bool, those that diverged in it.
+    :param vbar_last, vbar_inner: (N, 2) the speed average's two stages before the period.
+    :param com0: (N, 2) the centres of mass at the reset.
+    :param vec: :func:`pack_chain`.
+    :param sc: float64 scalars [dt, alpha (the speed average's), s (the target direction's sign, +-1),
+        clearance (m; 0: no self-contact check)].
+    :returns: (contact now (N,) bool: stepped, not diverged, and closer than the clearance;
+        v_step (N, 2) the period's mean velocity; vbar, inner (N, 2) the speed average's stages
+        (the old ones for bodies not stepped); distance along the target direction since the reset
+        (N,); heading (N,)).
+    """
+    N, ny = y.shape
+    n = (ny - 4) // 2
+    dt, alpha, sgn, clearance = sc[0], sc[1], sc[2], sc[3]
+    eta = vec[_ETA]
+    contact = np.zeros(N, dtype=np.bool_)
+    v_step = np.empty((N, 2))
+    vbar = np.empty((N, 2))
+    inner = np.empty((N, 2))
+    dist = np.empty(N)
+    heading = np.empty(N)
+    xs = np.empty(n + 1)
+    ys = np.empty(n + 1)
+    cx, cy = np.empty(n), np.empty(n)
+    r1, r2 = np.empty(n), np.empty(n)
+    cs, sn = np.empty(n), np.empty(n)
+    for b in range(N):
+        if clearance > 0.0 and alive[b] and not div_now[b] and n >= 3:
+            d = _clearance_body(y[b, :n], vec, xs, ys, cx, cy, r1, r2, cs, sn, n)
+            contact[b] = d < clearance
+        for k in range(2):
+            v = (y[b, 2 * n + k] - y0[b, 2 * n + k]) / dt  # exact mean velocity over the period
+            v_step[b, k] = v
+            if alive[b]:  # w <- w + alpha (v_step - w), vbar <- vbar + alpha (w - vbar)
+                w = vbar_inner[b, k] + alpha * (v - vbar_inner[b, k])
+                inner[b, k] = w
+                vbar[b, k] = vbar_last[b, k] + alpha * (w - vbar_last[b, k])
+            else:
+                inner[b, k] = vbar_inner[b, k]
+                vbar[b, k] = vbar_last[b, k]
+        dist[b] = (y[b, 2 * n] - com0[b, 0]) * sgn  # (com - com0) . (s, 0)
+        heading[b] = _heading(y, b, eta, n)
+    return contact, v_step, vbar, inner, dist, heading
+
+
+@njit(**_JIT)
+def observe(y, vbar, t, phi_eta, vec, noise, scale, hi, sgn, clock):
+    """The observations (N, obs_dim) float32 of SwimmerCore.observe: joint angles minus nominal,
+    link rates, velocity and speed average along / across the target direction (sign ``sgn``), the
+    heading, and sin / cos of ``clock`` t (``clock`` <= 0: none); plus ``noise`` (N, obs_dim) times
+    ``scale`` (noise of shape (0, 0): none); non-finite entries 0, clipped to +-``hi``."""
+    N, ny = y.shape
+    n = (ny - 4) // 2
+    m = hi.shape[0]
+    eta = vec[_ETA]
+    out = np.empty((N, m), dtype=np.float32)
+    row = np.empty(m)
+    noisy = noise.shape[0] > 0
+    for b in range(N):
+        for j in range(n - 1):
+            row[j] = (y[b, j] - y[b, j + 1]) - phi_eta[j]
         for i in range(n):
-            cs[i] = math.cos(theta[b, i])
-            sn[i] = math.sin(theta[b, i])
-        # link centres x = -F cos(theta), y = -F sin(theta) (centre of mass at the origin)
-        _F2(vec, cs, sn, cx, cy, r1, r2, n)
-        for i in range(n):
-            xs[i] = -cx[i] - l_[i] * cs[i]
-            ys[i] = -cy[i] - l_[i] * sn[i]
-        xs[n] = -cx[n - 1] + l_[n - 1] * cs[n - 1]
-        ys[n] = -cy[n - 1] + l_[n - 1] * sn[n - 1]
-        best = np.inf
-        for i in range(n):
-            for j in range(i + 2, n):
-                p0x, p0y = xs[i], ys[i]
-                d1x, d1y = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
-                q0x, q0y = xs[j], ys[j]
-                d2x, d2y = xs[j + 1] - xs[j], ys[j + 1] - ys[j]
-                rx, ry = p0x - q0x, p0y - q0y
-                a = d1x * d1x + d1y * d1y
-                e = d2x * d2x + d2y * d2y
-                f = d2x * rx + d2y * ry
-                cc = d1x * rx + d1y * ry
-                bb = d1x * d2x + d1y * d2y
-                den = a * e - bb * bb
-                s = 0.0
-                if den > 1e-14 * a * e:
-                    s = min(max((bb * f - cc * e) / den, 0.0), 1.0)
-                t = (bb * s + f) / e
-                if t < 0.0:
-                    t = 0.0
-                    s = min(max(-cc / a, 0.0), 1.0)
-                elif t > 1.0:
-                    t = 1.0
-                    s = min(max((bb - cc) / a, 0.0), 1.0)
-                dx = p0x + s * d1x - (q0x + t * d2x)
-                dy = p0y + s * d1y - (q0y + t * d2y)
-                d = math.sqrt(dx * dx + dy * dy)
-                if d < best:
-                    best = d
-        out[b] = best
+            row[n - 1 + i] = y[b, n + i]
+        row[2 * n - 1] = y[b, 2 * n + 2] * sgn
+        row[2 * n] = y[b, 2 * n + 3] * sgn
+        row[2 * n + 1] = vbar[b, 0] * sgn
+        row[2 * n + 2] = vbar[b, 1] * sgn
+        row[2 * n + 3] = _heading(y, b, eta, n)
+        if clock > 0.0:
+            ph = clock * t[b]
+            row[2 * n + 4] = math.sin(ph)
+            row[2 * n + 5] = math.cos(ph)
+        for j in range(m):
+            x = row[j]
+            if noisy:
+                x = x + noise[b, j] * scale[j]
+            if not math.isfinite(x):
+                x = 0.0
+            xf = np.float32(x)
+            if xf < -hi[j]:
+                xf = -hi[j]
+            elif xf > hi[j]:
+                xf = hi[j]
+            out[b, j] = xf
     return out
