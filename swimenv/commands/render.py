@@ -68,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
             from swimenv.expert import ExpertPolicy
         except ImportError as exc:  # pragma: no cover
             raise ValueError(f"the expert policy is not available ({exc}); use --policy random or zero") from None
-        policy = ExpertPolicy.from_env(env, matched=args.policy == "expert-matched")
+        # best_effort: where the target is out of reach, the fastest amplitude (as evaluate and demos do)
+        policy = ExpertPolicy.from_env(env, matched=args.policy == "expert-matched", best_effort=True)
         policy.reset()
     rng = np.random.default_rng(args.seed)
     renderer = SwimmerRenderer(core, width=w, height=h)
@@ -93,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
     summary = {"env": args.env, "policy": args.policy, "out": args.out, "frames": len(frames), "steps": steps,
                "seconds": float(core.t[0]), "diverged": bool(term), "return": ret,
                "distance": info["distance"], "mean_speed_along_target": info["distance"] / max(core.t[0], 1e-12)}
+    if args.policy == "expert-matched":  # says whether the matched amplitude reached the target speed
+        summary.update(amplitude_scale=float(policy.scale), matched_reached_target=bool(policy.reached_target))
     if args.json:
         print(json.dumps(summary))
     else:
