@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from swimenv.commands._checks import episode_steps, int_in, merge_env_flags, swimenv_env_id
+    from swimenv.commands._checks import episode_steps, float_in, int_in, merge_env_flags, swimenv_env_id
     from swimenv.commands.train import parse_kv
     from swimenv.rl.evaluate import (
         TRANSIENT_SECONDS,
@@ -53,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
     )
 
     int_in("--episodes", args.episodes, 1, MAX_EPISODES)
+    if args.transient is not None:
+        float_in("--transient", args.transient, 0.0, 1e4, unit="s")
     over = merge_env_flags(parse_kv(args.env_kwarg), dynamics=("--dynamics", args.dynamics),
                            cost=("--cost", args.cost), action_mode=("--mode", args.mode))
     expert = args.policy in EXPERTS

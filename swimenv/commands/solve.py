@@ -191,7 +191,7 @@ def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *
 
 
 def run(args: argparse.Namespace) -> int:
-    from swimenv.commands._checks import int_in
+    from swimenv.commands._checks import float_in, int_in
     from swimenv.costs import get_cost
     from swimenv.model import BodyParams, make_posture
 
@@ -214,6 +214,10 @@ def run(args: argparse.Namespace) -> int:
                              "nonlinear (Theorem 1's bilinear solve "
                              "has no starts, iterations, harmonics or rules)")
     max_iter = 300 if args.max_iter is None else int_in("--max-iter", args.max_iter, 1, MAX_ITER)
+    if args.joint_limit is not None:
+        float_in("--joint-limit", args.joint_limit, 0.0, float(np.pi), lo_open=True, unit="rad")
+    if args.contact_clearance is not None:
+        float_in("--contact-clearance", args.contact_clearance, 0.0, 1.0, unit="m")
     starts = tuple(tok.strip() for tok in str(args.starts or DEFAULT_STARTS_TEXT).split(",") if tok.strip())
     if not starts:
         raise ValueError(f"--starts must name at least one start, got {args.starts!r}")
