@@ -92,3 +92,19 @@ def test_evaluate_mode_flag_acts(capsys):
     assert main([*argv, "--mode", "servo"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["mode"] == "servo" and d["env_kwargs"]["action_mode"] == "servo"
+
+
+@pytest.mark.parametrize("command,flag,bound", [
+    ("simulate", "--links", "2..100"), ("simulate", "--omega", "10000]"), ("simulate", "--periods", "1..1000"),
+    ("simulate", "--dt", "1/|lambda_max|"), ("solve", "--links", "2..100"), ("solve", "--harmonics", "1..8"),
+    ("solve", "--max-iter", "1..5000"), ("render", "--seconds", "(0, 60]"), ("render", "--size", "4096"),
+    ("evaluate", "--episodes", "1..4096"), ("demos", "--episodes", "1..4096"), ("tune", "--trials", "1..1000"),
+    ("tune", "--timesteps", "1..1e+07"), ("tune", "--hyper", "n_envs 1..64"), ("figures", "--pareto-points", "2..100"),
+])
+def test_help_states_each_size_bound(command, flag, bound):
+    from swimenv.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    action = next(a for a in sub.choices[command]._actions if flag in a.option_strings)
+    assert bound in " ".join(action.help.split()), (command, flag, action.help)

@@ -28,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="playback slow-down, in (0, 1000]: the GIF shows seconds * slowdown of playback "
                         f"(seconds x fps x slowdown <= {MAX_FRAMES} frames)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--size", default="480x360", help="frame size WxH in pixels")
+    p.add_argument("--size", default="480x360", help="frame size WxH in pixels, 16 <= W, H <= 4096")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
 
 
