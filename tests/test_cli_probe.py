@@ -96,6 +96,7 @@ CASES = [
     ("render-seconds-nan", ["render", "--seconds", "nan", *GIF], 2, ["--seconds", "finite"], []),
     ("render-fps-inf", ["render", "--fps", "inf", *GIF], 2, ["--fps"], []),
     ("render-slowdown-neg", ["render", "--slowdown", "-1", *GIF], 2, ["--slowdown"], []),
+    ("render-fps-tiny", ["render", "--fps", "1e-300", *GIF], 2, ["--fps", "0.1"], []),  # was a struct.error
     ("render-frames", ["render", "--seconds", "60", "--fps", "100", *GIF], 2, ["frames", "5000"], []),
     ("render-size", ["render", "--size", "0x0", *GIF], 2, ["--size"], []),
     ("render-size-word", ["render", "--size", "axb", *GIF], 2, ["--size", "480x360"], []),

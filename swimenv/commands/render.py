@@ -23,9 +23,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cost", default=None, help="Table I cost of the env (default: the env's, power)")
     p.add_argument("--dynamics", choices=["nonlinear", "bilinear"], default=None)
     p.add_argument("--action-mode", choices=["torque", "servo"], default=None)
-    p.add_argument("--fps", type=float, default=25.0, help="frames per second of the GIF, in (0, 100]")
+    p.add_argument("--fps", type=float, default=25.0, help="frames per second of the GIF, in [0.1, 100]")
     p.add_argument("--slowdown", type=float, default=4.0,
-                   help="playback slow-down, in (0, 1000]: the GIF shows seconds * slowdown of playback "
+                   help="playback slow-down, in [0.01, 1000]: the GIF shows seconds * slowdown of playback "
                         f"(seconds x fps x slowdown <= {MAX_FRAMES} frames)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--size", default="480x360", help="frame size WxH in pixels, 16 <= W, H <= 4096")
@@ -40,8 +40,8 @@ def run(args: argparse.Namespace) -> int:
     from swimenv.envs.render import SwimmerRenderer, save_gif
 
     float_in("--seconds", args.seconds, 0.0, MAX_SECONDS, lo_open=True, unit="s")
-    float_in("--fps", args.fps, 0.0, 100.0, lo_open=True)
-    float_in("--slowdown", args.slowdown, 0.0, 1000.0, lo_open=True)
+    float_in("--fps", args.fps, 0.1, 100.0)  # a GIF frame lasts at most 655 s
+    float_in("--slowdown", args.slowdown, 0.01, 1000.0)
     try:
         w, h = (int(x) for x in args.size.lower().split("x"))
     except ValueError:
