@@ -160,6 +160,9 @@ CASES = [
     ("tune-jobs-big", [*TUNE, "--n-jobs", "1000"], 2, ["n_jobs"], []),
     ("tune-evaluations", [*TUNE, "--n-evaluations", "100", "--timesteps", "10"], 2, ["n_evaluations"], []),
     ("tune-n-envs", [*TUNE, "--hyper", "n_envs=100000000"], 2, ["n_envs", "64"], []),
+    ("tune-gamma", [*TUNE, "--hyper", "gamma=2"], 2, ["gamma", "(0, 1]"], []),
+    ("tune-hyper-unknown", [*TUNE, "--hyper", "bogus=1"], 2, ["unknown hyperparameter", "bogus"], []),
+    ("tune-policy-kwargs", [*TUNE, "--hyper", "policy_kwargs=x"], 2, ["--hyper policy_kwargs"], []),  # NameError
     ("tune-bad-yaml", [*TUNE, "--config", "{bad_yaml}"], 2, ["{bad_yaml}", "not valid YAML"], []),
     ("tune-binary-yaml", [*TUNE, "--config", "{binary}"], 2, ["{binary}"], []),
     ("tune-missing-config", [*TUNE, "--config", "{tmp}/none.yml"], 2, ["none.yml"], []),

@@ -237,6 +237,25 @@ def prepare_study(url: str, study: str, *, attempts: int = 10) -> None:
     raise ValueError(f"storage {url!r}: cannot create study {study!r} after {attempts} tries ({msg[:200]})")
 
 
+def _check_hyper(key: str, raw: dict, hyper: dict, algo: str) -> None:
+    """The entry with ``hyper`` (rl-zoo's fixed hyperparameters) checked as ``swimenv train`` checks
+    it: each value in its range, each name one the algorithm takes, ``policy_kwargs`` a valid
+    expression (``policy_kwargs=x`` raised a NameError inside rl-zoo's eval)."""
+    from rl_zoo3.utils import ALGOS
+
+    from swimenv.rl.config import check_hyper_ranges, entry_to_hyperparams
+    from swimenv.rl.train import check_algo_kwargs
+
+    try:
+        hp = entry_to_hyperparams(key, {**raw, **hyper})
+    except (ValueError, TypeError) as exc:
+        bad = [k for k in hyper if k in str(exc)] or sorted(hyper) or ["the entry's values"]
+        raise ValueError(f"entry {key!r} with --hyper {', '.join(bad)}: {exc}") from None
+    check_hyper_ranges(hp)
+    if algo in ALGOS:
+        check_algo_kwargs(ALGOS[algo], hp.algo_kwargs)
+
+
 def train_command(env_id: str, mode: str, cost: str, algo: str, config: str | os.PathLike) -> str:
     """The ``swimenv train`` command that uses a written entry: the entry is keyed
     ``<id>:<mode>:<cost>``, so train needs --env, --mode and --cost to find it (without --cost it
@@ -311,6 +330,7 @@ def tune(env_id: str, *, cost: str | None = None, mode: str = "torque", algo: st
         raise ValueError(f"no hyperparameter file {cfg_path} for algo {algo!r} (pass --config)")
     url = _storage_url(storage)
     key, raw = _raw_entry(cfg_path, env_id, mode, cost)
+    _check_hyper(key, raw, hyper or {}, algo)
     kw = dict(raw.get("env_kwargs") or {})
     kw["action_mode"] = mode
     if cost is not None:
