@@ -132,6 +132,10 @@ CASES = [
      ["{bad_zip}", "not a stable-baselines3 model"], []),
     ("eval-missing-model", ["evaluate", "--policy", "{tmp}/none.zip", "--env", ENV], 2, ["not found"], []),
     ("eval-empty-run", ["evaluate", "--policy", "{emptydir}", "--env", ENV], 2, ["no model"], []),
+    ("eval-damaged-record", ["evaluate", "--policy", "{run_badjson}", "--episodes", "1"], 2,
+     ["cannot read", "run.json"], []),
+    ("eval-run-foreign-env", ["evaluate", "--policy", "{run_foreign}", "--episodes", "1"], 2,
+     ["env_id", "CartPole-v1", "swimenv id"], []),
     # ---- demos
     ("demos-foreign-env", ["demos", "--env", "CartPole-v1", "--episodes", "1", "--out", "{tmp}/d"], 2,
      ["CartPole-v1", "swimenv id"], []),
@@ -221,6 +225,13 @@ def files(tmp_path_factory) -> dict[str, str]:
     f["gifdir"] = str(tmp / "d.gif")
     (tmp / "empty").mkdir()
     f["emptydir"] = str(tmp / "empty")
+    # run folders: a damaged run.json, and one that names a foreign env (refused before the model loads)
+    for name, record in (("run_badjson", "{bad"), ("run_foreign", json.dumps({"env_id": "CartPole-v1", "algo": "ppo",
+                                                                            "env_kwargs": {}}))):
+        (tmp / name).mkdir()
+        (tmp / name / "run.json").write_text(record)
+        (tmp / name / "model.zip").write_bytes(b"not loaded")
+        f[name] = str(tmp / name)
     # what a recording refused by minari left behind before issue 19: a dataset folder with a bad id
     (tmp / "damaged" / "a" / "b-v0" / "data").mkdir(parents=True)
     f["damaged_demos"] = str(tmp / "damaged")

@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         info = load_run_info(run_dir)
         env_id, kw = args.env or info.get("env_id"), {**dict(info.get("env_kwargs") or {}), **over}
     if env_id is not None:
-        swimenv_env_id(env_id, "--env" if args.env else f"the env of {args.policy}")
+        swimenv_env_id(env_id, "--env" if args.env else f"env_id of {args.policy}")
         steps = episode_steps(env_id, kw)
         if args.episodes * steps > MAX_BODY_STEPS:
             raise ValueError(f"--episodes {args.episodes} x {steps} steps per episode = {args.episodes * steps:.3g} "
