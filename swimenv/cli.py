@@ -2,13 +2,15 @@
 
 Each command module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
 Errors a user can fix (bad input, infeasible problems) print one line to stderr and exit 2, never a
-traceback (:func:`main`).
+traceback (:func:`main`); anything else is a bug: one line and exit 1 (``SWIMENV_TRACEBACK=1``
+re-raises it).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
 import sys
 
@@ -107,6 +109,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"swimenv {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug, not bad input: one line and exit 1 (SWIMENV_TRACEBACK=1 shows it)
+        if os.environ.get("SWIMENV_TRACEBACK"):
+            raise
+        print(f"swimenv {args.command}: internal error: {type(exc).__name__}: {one_line(exc)} (please report it; "
+              "SWIMENV_TRACEBACK=1 shows the traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -108,3 +108,20 @@ def test_help_states_each_size_bound(command, flag, bound):
     sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
     action = next(a for a in sub.choices[command]._actions if flag in a.option_strings)
     assert bound in " ".join(action.help.split()), (command, flag, action.help)
+
+
+def test_a_bug_is_one_line_and_exit_1(monkeypatch, capsys):
+    import swimenv.commands.table2 as table2
+
+    def broken(args):
+        raise RuntimeError("something inside\nbroke")
+
+    monkeypatch.setattr(table2, "run", broken)
+    monkeypatch.delenv("SWIMENV_TRACEBACK", raising=False)
+    assert main(["table2"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["swimenv table2: internal error: RuntimeError: something inside; broke (please report it; "
+                   "SWIMENV_TRACEBACK=1 shows the traceback)"]
+    monkeypatch.setenv("SWIMENV_TRACEBACK", "1")
+    with pytest.raises(RuntimeError, match="broke"):
+        main(["table2"])
