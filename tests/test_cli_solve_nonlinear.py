@@ -54,7 +54,7 @@ def test_solve_nonlinear_text(capsys):
     (["solve", "--model", "nonlinear", "--starts", "sideways"], "unknown starts"),
     (["solve", "--model", "nonlinear", "--actuated", "odd"], "every joint actuated"),
     (["solve", "--model", "nonlinear", "--harmonics", "0"], "--harmonics"),
-    (["solve", "--model", "nonlinear", "--joint-limit", "4"], "joint_limit"),
+    (["solve", "--model", "nonlinear", "--joint-limit", "4"], "--joint-limit"),
     (["solve", "--harmonics", "3"], "--model nonlinear"),
 ])
 def test_solve_nonlinear_errors_one_line_exit_2(capsys, argv, match):
