@@ -7,6 +7,12 @@ kernels in a fresh process (cold cache, then warm); and the theta_ddot solve, de
 O(n) banded one (``swimenv.model.fast``). Prints tables; not a test.
 
     python benchmarks/bench_env.py [--seconds 1.0] [--ppo-steps 50000] [--quick] [--json out.json]
+    python benchmarks/bench_env.py --single [--seconds 10]   # issue 19: the single env vs Swimmer-v5 only
+
+``--single`` times the path rl-zoo and most users take, ``gym.make("swimenv/Jellyfish-v0")`` in
+torque mode stepped one call at a time, against ``gym.make("Swimmer-v5")`` in alternating bursts,
+and prints where a step goes; ``--make-large`` times ``gym.make("swimenv/Leech-v0", n_links=100)`` +
+reset in fresh processes (numba cache cold, then warm).
 
 Each of our env steps is one control period of the 18-link body (1 ms and one 1 ms RK4 step in
 torque mode, 5 ms and twenty 0.25 ms RK4 steps in servo mode: the env defaults); a Swimmer-v5
@@ -153,27 +159,96 @@ def bench_ppo(mode: str, steps: int, env_id: str) -> list[dict]:
              "steps_per_s": m.num_timesteps / spent[b], "n_envs": hp.n_envs} for b, m in models.items()]
 
 
-def bench_breakdown(env_id: str, seconds: float) -> dict:
-    """Where a numba env step goes (torque mode, zero actions, microseconds): the single env's
-    ``env.step`` split into the kernel call, the rest of ``SwimmerCore.step`` (bookkeeping after
-    the substep loop) and the observation; per body at N = 256 the env step, the kernel and the
-    self-contact check; and one state derivative per body (compiled, blocks of 8)."""
-    from swimenv.model import compiled as cm
+def single_breakdown(env_id: str, seconds: float) -> dict:
+    """Where a single numba env step goes (torque mode, zero actions), microseconds per call: the
+    whole ``env.step`` through Gymnasium's wrappers, the unwrapped env's, ``SwimmerCore.step``, its
+    kernel call (the RK4 substep), its compiled bookkeeping (self-contact, speed average, distance,
+    heading), the observation and the action validation, timed in alternating bursts."""
+    from swimenv.envs.swimmer import validate_actions
 
-    out = {}
     env = gym.make(env_id, episode_seconds=1e4)
     env.reset(seed=0)
-    core = env.unwrapped.core
+    un = env.unwrapped
+    core = un.core
     a = np.zeros(env.action_space.shape, dtype=np.float32)
     a2 = np.zeros((1, core.l))
     alive = np.ones(1, dtype=bool)
-    rngs = [env.unwrapped.np_random]
-    parts = {"env.step": lambda: env.step(a), "core.step": lambda: core.step(a2),
+    no = np.zeros(1, dtype=bool)
+    rngs = [un.np_random]
+    parts = {"env.step": lambda: env.step(a), "unwrapped step": lambda: un.step(a), "core.step": lambda: core.step(a2),
              "kernel": lambda: core._kernel(core.y, a2, alive, core.prev_u, core.prev_u_valid),
-             "observe": lambda: core.observe(rngs)}
+             "bookkeeping": lambda: core._finish(core.y, core.y, alive, no),
+             "observe": lambda: core.observe(rngs),
+             "validate": lambda: validate_actions(a, (core.l,))}
     res = interleaved([(f, 1, 1.0) for f in parts.values()], seconds)
-    single = {k: 1e6 / r["steps_per_s"] for k, r in zip(parts, res)}
-    out["single_us"] = single
+    return {k: 1e6 / r["steps_per_s"] for k, r in zip(parts, res)}
+
+
+def print_single_breakdown(sg: dict) -> None:
+    tot = sg["env.step"]
+    reward = sg["core.step"] - sg["kernel"] - sg["bookkeeping"]
+    wrappers = tot - sg["unwrapped step"]
+    rest = sg["unwrapped step"] - sg["core.step"] - sg["observe"] - sg["validate"]
+    print(f"single env: env.step {tot:.1f} us = kernel {sg['kernel']:.1f} ({sg['kernel'] / tot:.0%}) + compiled "
+          f"bookkeeping {sg['bookkeeping']:.1f} ({sg['bookkeeping'] / tot:.0%}) + the rest of core.step (reward, "
+          f"termination, info arrays) {reward:.1f} ({reward / tot:.0%}) + observe {sg['observe']:.1f} "
+          f"({sg['observe'] / tot:.0%}) + validation {sg['validate']:.1f} ({sg['validate'] / tot:.0%}) + the env's "
+          f"info dict and the rest {rest:.1f} ({rest / tot:.0%}) + Gymnasium's wrappers {wrappers:.1f} "
+          f"({wrappers / tot:.0%})")
+
+
+def bench_single(seconds: float, rounds: int = 10) -> dict:
+    """The single env (``gym.make(env_id)``, torque mode, numba, one step per call) against
+    Swimmer-v5 in ``rounds`` alternating bursts: env-steps/s and the ratio."""
+    mj = make_mujoco()
+    if mj is None:
+        raise SystemExit("--single needs MuJoCo: pip install 'gymnasium[mujoco]'")
+    ours = make_single("swimenv/Jellyfish-v0")
+    t = interleaved([ours, mj], seconds, rounds=rounds)
+    return {"jellyfish_steps_per_s": t[0]["steps_per_s"], "swimmer_v5_steps_per_s": t[1]["steps_per_s"],
+            "ratio": t[0]["steps_per_s"] / t[1]["steps_per_s"], "seconds": seconds, "rounds": rounds}
+
+
+_MAKE_LARGE_SNIPPET = """
+import time
+t0, c0 = time.perf_counter(), time.process_time()
+import numpy as np, gymnasium as gym, swimenv
+t1, c1 = time.perf_counter(), time.process_time()
+env = gym.make("swimenv/Leech-v0", n_links=100)
+env.reset(seed=0)
+t2, c2 = time.perf_counter(), time.process_time()
+env.step(np.zeros(env.action_space.shape))
+t3, c3 = time.perf_counter(), time.process_time()
+print(t1 - t0, t2 - t1, c2 - c1, t3 - t2, c3 - c2)
+"""
+
+
+def bench_make_large() -> dict:
+    """``gym.make("swimenv/Leech-v0", n_links=100)`` + reset, then the first step, in a fresh process,
+    numba cache cold (an empty NUMBA_CACHE_DIR) and warm: wall and CPU seconds."""
+    import subprocess
+    import sys
+    import tempfile
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+        for label in ("cold", "warm"):
+            res = subprocess.run([sys.executable, "-c", _MAKE_LARGE_SNIPPET], env=env, capture_output=True, text=True,
+                                 check=True)
+            imp, mk, mk_cpu, st, st_cpu = (float(x) for x in res.stdout.split())
+            out[label] = {"import_s": imp, "make_reset_s": mk, "make_reset_cpu_s": mk_cpu, "first_step_s": st,
+                          "first_step_cpu_s": st_cpu}
+    return out
+
+
+def bench_breakdown(env_id: str, seconds: float) -> dict:
+    """Where a numba env step goes (torque mode, zero actions, microseconds): the single env's
+    (:func:`single_breakdown`); per body at N = 256 the env step, the kernel and the self-contact
+    check; and one state derivative per body (compiled, blocks of 8)."""
+    from swimenv.model import compiled as cm
+
+    out = {"single_us": single_breakdown(env_id, seconds)}
     N = 256
     envs = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", episode_seconds=1e4)
     envs.reset(seed=0)
@@ -241,7 +316,33 @@ def main(argv=None) -> int:
     p.add_argument("--ppo-steps", type=int, default=50_000, help="PPO training budget per run (0: skip)")
     p.add_argument("--quick", action="store_true", help="0.3 s timing loops, 10k PPO steps")
     p.add_argument("--json", default=None)
+    p.add_argument("--single", action="store_true", help="only the single env vs Swimmer-v5 (and its breakdown)")
+    p.add_argument("--make-large", action="store_true", help="only gym.make(Leech, n_links=100) + reset, cold/warm")
     a = p.parse_args(argv)
+    if a.single:
+        r = bench_single(a.seconds)
+        print(f"# single env, torque, numba, one step per call, {r['rounds']} alternating bursts of "
+              f"{a.seconds / r['rounds']:.2f} s each\n")
+        print(f"swimenv/Jellyfish-v0 {r['jellyfish_steps_per_s']:,.0f} steps/s, Swimmer-v5 "
+              f"{r['swimmer_v5_steps_per_s']:,.0f} steps/s: ratio {r['ratio']:.2f}")
+        r["breakdown_us"] = sg = single_breakdown("swimenv/Jellyfish-v0", a.seconds / 2)
+        print_single_breakdown(sg)
+        if a.json:
+            with open(a.json, "w") as fh:
+                json.dump(r, fh, indent=1)
+        return 0
+    if a.make_large:
+        r = bench_make_large()
+        print("| numba cache | imports (s) | make + reset, wall (s) | make + reset, CPU (s) | first step, wall (s) | "
+              "first step, CPU (s) |")
+        print("|---|---|---|---|---|---|")
+        for label, x in r.items():
+            print(f"| {label} | {x['import_s']:.2f} | {x['make_reset_s']:.2f} | {x['make_reset_cpu_s']:.2f} | "
+                  f"{x['first_step_s']:.2f} | {x['first_step_cpu_s']:.2f} |")
+        if a.json:
+            with open(a.json, "w") as fh:
+                json.dump(r, fh, indent=1)
+        return 0
     if a.quick:
         a.seconds, a.ppo_steps = min(a.seconds, 0.3), min(a.ppo_steps, 10_000)
     kw = _env_kwargs()
@@ -293,12 +394,7 @@ def main(argv=None) -> int:
                   f"{pair[0]['steps_per_s'] / pair[1]['steps_per_s']:.2f} |", flush=True)
     print("\n# where a numba step goes (torque mode), microseconds\n")
     res["breakdown"] = bd = bench_breakdown(a.env, a.seconds)
-    sg = bd["single_us"]
-    rest = sg["env.step"] - sg["core.step"] - sg["observe"]
-    print(f"single env: env.step {sg['env.step']:.1f} = kernel {sg['kernel']:.1f} "
-          f"({sg['kernel'] / sg['env.step']:.0%}) + rest of core.step {sg['core.step'] - sg['kernel']:.1f} "
-          f"({(sg['core.step'] - sg['kernel']) / sg['env.step']:.0%}) + observe {sg['observe']:.1f} "
-          f"({sg['observe'] / sg['env.step']:.0%}) + validation, info, wrappers {rest:.1f} ({rest / sg['env.step']:.0%})")
+    print_single_breakdown(bd["single_us"])
     vb = bd["vector256_us_per_body"]
     print("vector env N=256, per body: " + ", ".join(f"{k} {v:.2f}" for k, v in vb.items()))
     print(f"one state derivative of eq. (1), compiled, per body (N=256): {bd['derivative_us_per_body']:.2f}")

@@ -136,6 +136,59 @@ def test_clearance_kernel_matches_numpy():
     assert np.abs(d - ref).max() <= 1e-14 * np.abs(ref).max() + 1e-17
 
 
+@pytest.mark.parametrize("clock", [None, 25.0])
+def test_bookkeeping_and_observation_kernels_match_numpy(clock):
+    """compiled.finish_step / compiled.observe (issue 19's single-env speed-up) against the numpy
+    bookkeeping (SwimmerCore._finish_numpy) and observation, body by body: bodies stepped and not,
+    diverged, in self-contact and not, with observation noise and a phase clock."""
+    m, vec, _, _ = _consts("nonlinear")
+    rng = np.random.default_rng(11)
+    N = 40
+    y0 = _states(m, N, rng, amp=0.8)
+    y = y0 + 1e-3 * rng.standard_normal(y0.shape)
+    # a clearance halfway between two of these shapes' own distinct clearances (many equal one link
+    # length, where 1 ulp decides): some bodies are in contact, some not, none within rounding
+    d = np.unique(cm.min_clearance(np.ascontiguousarray(y[:, :m.chain.n]), vec))
+    gaps = np.flatnonzero(np.diff(d) > 1e-9 * d[1:])
+    k = int(gaps[np.argmin(np.abs(gaps - d.size / 2))])
+    cc = float(0.5 * (d[k] + d[k + 1]))
+    kw = dict(c_ref=6.6e-4, gait_omega=40.0, torque_limit=1e-4, contact_clearance=cc, phase_clock=clock,
+              obs_noise=0.1)
+    cores = {b: SwimmerCore(SwimmerConfig(backend=b, **kw), N) for b in ("numpy", "numba")}
+    assert cores["numpy"]._finish is None and cores["numba"]._finish is not None
+    alive = rng.random(N) < 0.7
+    div_now = alive & (rng.random(N) < 0.2)
+    for c in cores.values():
+        c.vbar_last = rng.standard_normal((N, 2)) * 0 + np.array([[-0.09, 0.003]])
+        c.vbar_inner = np.array([[-0.1, 0.001]]).repeat(N, 0)
+        c.com0 = y0[:, 2 * m.chain.n:2 * m.chain.n + 2] - 0.01
+        c.contact = np.zeros(N, dtype=bool)
+        c.y, c.t = y, np.arange(N) * 1e-3
+    ref = cores["numpy"]
+    contact, v_step, vbar, dist, heading = ref._finish_numpy(y0, y, alive, div_now)
+    got = cores["numba"]._finish(y0, y, alive, div_now)
+    np.testing.assert_array_equal(got[0], contact)
+    assert contact.any() and not contact.all()  # both outcomes occur
+    assert not (got[0] & (~alive | div_now)).any()  # only stepped, non-diverged bodies are checked
+    np.testing.assert_array_equal(got[1], v_step)
+    np.testing.assert_array_equal(got[2], vbar)
+    np.testing.assert_array_equal(got[3], ref.vbar_inner)
+    np.testing.assert_array_equal(got[4], dist)
+    # the heading's mean: a sequential sum there, numpy's pairwise one here; both within
+    # (n - 1) eps sum|x_i| / n of the exact mean, < 17 * 1.1e-16 * 3 rad = 5.7e-15 for these shapes
+    np.testing.assert_allclose(got[5], heading, rtol=0, atol=1e-14)
+    for c in cores.values():
+        c.vbar_last = vbar
+    obs = {b: c.observe([np.random.default_rng(i) for i in range(N)]) for b, c in cores.items()}
+    assert obs["numba"].dtype == np.float32 and obs["numba"].shape == obs["numpy"].shape
+    np.testing.assert_allclose(obs["numba"], obs["numpy"], rtol=2e-7, atol=1e-7)  # one float32 rounding
+    assert np.mean(obs["numba"] == obs["numpy"]) > 0.99
+    sub = np.array([3, 7, 31])
+    np.testing.assert_array_equal(cores["numba"].observe(None, idx=sub), cores["numba"].observe()[sub])
+    np.testing.assert_allclose(cores["numba"].observe(None, idx=sub), cores["numpy"].observe(None, idx=sub),
+                               rtol=2e-7, atol=1e-7)
+
+
 # ----------------------------------------------------------------------------- envs
 # The body is open-loop unstable (eigenvalues up to ~+110 1/s) and random actions drive it into
 # divergence and nonlinear motion, so two trajectories that start 1 ulp apart drift apart

@@ -291,6 +291,8 @@ class SwimmerCore:
         consts = (vec, mats, C1, C2, E0, C0, act, jl, sc)
         kernel = cm.control_step
         def asc(x):  # C-contiguous writeable float64: the one compiled signature (no recompilation)
+            if x.dtype == np.float64 and x.flags.c_contiguous and x.flags.writeable:  # as it comes (cheap)
+                return x
             return np.require(x, dtype=float, requirements=("C", "W"))
 
         def step(y0, action, alive, prev_u, prev_valid):
@@ -460,7 +462,7 @@ class SwimmerCore:
         remaining = self.max_steps - self.steps + 1  # includes this step
         r = np.where(terminated, -cfg.reward_floor * remaining, r)
         truncated = (self.steps >= self.max_steps) & ~terminated
-        if not np.isfinite(cost_rate).all():
+        if not math.isfinite(np.add.reduce(cost_rate)):  # a NaN or inf entry (cheaper than isfinite().all())
             cost_rate = np.where(np.isfinite(cost_rate), cost_rate, np.nan)
         info = {
             "cost_rate": cost_rate,
