@@ -171,6 +171,8 @@ CASES = [
     ("tune-binary-yaml", [*TUNE, "--config", "{binary}"], 2, ["{binary}"], []),
     ("tune-missing-config", [*TUNE, "--config", "{tmp}/none.yml"], 2, ["none.yml"], []),
     ("tune-algo", [*TUNE, "--algo", "bogus"], 2, ["bogus"], []),
+    ("tune-startup-ignored", [*TUNE, "--sampler", "random", "--pruner", "none", "--n-startup-trials", "3"], 2,
+     ["--n-startup-trials", "ignored"], []),
     ("tune-mode-contradiction", [*TUNE, "--mode", "servo", "--env-kwarg", "action_mode=torque"], 2,
      ["contradicts"], []),
     ("tune-unwritable-log", [*TUNE, "--log-folder", "{file}/logs"], 2, ["--log-folder", "not a directory"], []),

@@ -55,7 +55,7 @@ def test_two_processes_create_one_study_on_a_fresh_sqlite_file(tmp_path):
 def _worker(tmp: Path, log: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "swimenv.cli", "tune", "--env", "swimenv/Jellyfish-v0", "--trials", "1",
            "--timesteps", "64", "--storage", "sqlite:///fresh.db", "--env-kwarg", "episode_seconds=0.02",
-           "--hyper", "n_envs=1", "--n-evaluations", "1", "--eval-episodes", "1", "--n-startup-trials", "1",
+           "--hyper", "n_envs=1", "--n-evaluations", "1", "--eval-episodes", "1",
            "--sampler", "random", "--pruner", "none", "--log-folder", log, "--cost", "torque", "--json"]
     return subprocess.Popen(cmd, cwd=tmp, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 

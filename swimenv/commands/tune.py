@@ -30,8 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n-evaluations", type=int, default=4,
                    help=f"evaluations per trial (pruning points), {_b('n_evaluations')} and at most --timesteps")
     p.add_argument("--eval-episodes", type=int, default=2, help=f"episodes per evaluation, {_b('eval_episodes')}")
-    p.add_argument("--n-startup-trials", type=int, default=5,
-                   help=f"random trials before the TPE sampler, {_b('n_startup_trials')}")
+    p.add_argument("--n-startup-trials", type=int, default=None,
+                   help=f"random trials before the TPE sampler takes over and the median pruner prunes, "
+                        f"{_b('n_startup_trials')} (default 5; only with --sampler tpe or --pruner median)")
     p.add_argument("--sampler", default="tpe", choices=["tpe", "random", "cmaes"], help="Optuna sampler")
     p.add_argument("--pruner", default="median", choices=["median", "halving", "none"], help="Optuna pruner")
     p.add_argument("--seed", type=int, default=0, help="seed of the training envs")
@@ -65,6 +66,10 @@ def run(args: argparse.Namespace) -> int:
     from swimenv.rl.tune import train_command, tune
 
     swimenv_env_id(args.env)
+    if args.n_startup_trials is not None and args.sampler != "tpe" and args.pruner != "median":
+        raise ValueError(f"--n-startup-trials applies to the tpe sampler and the median pruner; with --sampler "
+                         f"{args.sampler} --pruner {args.pruner} it would be ignored: drop it")
+    n_startup = 5 if args.n_startup_trials is None else args.n_startup_trials
     kw = merge_env_flags(parse_kv(args.env_kwarg), cost=("--cost", args.cost), action_mode=("--mode", args.mode))
     cost = kw.pop("cost", None)
     mode = kw.pop("action_mode", "torque")
@@ -76,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         res = tune(args.env, cost=cost, mode=mode, algo=args.algo, trials=args.trials,
                    timesteps=args.timesteps, storage=args.storage, study_name=args.study_name, n_jobs=args.n_jobs,
                    n_evaluations=args.n_evaluations, eval_episodes=args.eval_episodes,
-                   n_startup_trials=args.n_startup_trials, sampler=args.sampler, pruner=args.pruner, seed=args.seed,
+                   n_startup_trials=n_startup, sampler=args.sampler, pruner=args.pruner, seed=args.seed,
                    env_kwargs=kw, hyper=parse_kv(args.hyper), config=args.config,
                    log_folder=args.log_folder, config_out=args.config_out)
     if args.json:
