@@ -518,7 +518,7 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
     :param dynamics: ``"nonlinear"`` (eq. 1) or ``"bilinear"`` (eq. 3 at the posture).
     :param harmonics: K >= 1.
     :param rules: :class:`TaskRules` (joint limit, contact clearance); default ``TaskRules()``.
-    :param amplitude_bound: the paper's bound on ||theta_hat||^2 (rad^2), None (default) for none.
+    :param amplitude_bound: the paper's bound on ||theta_hat||^2 (rad^2), None (default): ``rules.amplitude_bound``.
     :param symmetric: search only mirror-symmetric gaits (needs a mirror-symmetric posture).
     :param starts: names among ``"frequency-scaled"``, ``"large-slow"``, ``"asymmetric"``, ``"amplitude"``.
     :param points: collocation points per period (default 12 K + 13; the cost of the K = 1 power optimum
@@ -539,6 +539,8 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
     if dynamics not in DYNAMICS:
         raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
     rules = TaskRules() if rules is None else rules
+    if amplitude_bound is None:  # the rules' own bound (TaskRules.amplitude_bound) applies
+        amplitude_bound = getattr(rules, "amplitude_bound", None)
     target = float(posture.speed if target_speed is None else target_speed)
     if not (np.isfinite(target) and target != 0):
         raise ValueError(f"target_speed must be a finite non-zero speed in m/s, got {target_speed!r}")

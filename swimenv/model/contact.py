@@ -50,10 +50,16 @@ class TaskRules:
     :param joint_limit: largest admissible |phi_j| (rad), in (0, pi].
     :param contact_clearance: smallest admissible distance between non-adjacent link segments (m),
         >= 0 (0 disables the rule); ``None`` means :func:`default_contact_clearance` of the body.
+    :param amplitude_bound: optional, the paper's amplitude bound ||theta_hat||^2 <= A (rad^2), > 0:
+        the period mean of the squared link-angle deflection, 2 mean_t |vartheta(t) - mean_t vartheta|^2
+        with vartheta = theta - eta (rotation of the whole body included; = sum_k |vartheta_hat_k|^2,
+        ||theta_hat||^2 for one harmonic). A rule on a whole period, not on an instant: an env checks
+        it on the running mean over the last period. ``None`` (default): no bound.
     """
 
     joint_limit: float = DEFAULT_JOINT_LIMIT
     contact_clearance: float | None = None
+    amplitude_bound: float | None = None
 
     def __post_init__(self) -> None:
         jl = float(self.joint_limit)
@@ -66,6 +72,11 @@ class TaskRules:
                 raise ValueError(f"contact_clearance must be in [0, 1] m (or None for half a link length), "
                                  f"got {self.contact_clearance!r}")
             object.__setattr__(self, "contact_clearance", c)
+        if self.amplitude_bound is not None:
+            a = float(self.amplitude_bound)
+            if not (math.isfinite(a) and a > 0.0):
+                raise ValueError(f"amplitude_bound must be a finite number > 0 (rad^2) or None, got {self.amplitude_bound!r}")
+            object.__setattr__(self, "amplitude_bound", a)
 
     def clearance_for(self, body: BodyParams) -> float:
         """The clearance in m for ``body`` (resolves ``None`` to half a link length)."""

@@ -1,0 +1,286 @@
+"""The least-cost gait converged in K (issue 17): IPOPT optima for K = 1, 2, ... per cell, the optimal
+cost-speed curve C*(v) and the speed constraint's multiplier.
+
+Cells (18 links, target v_x = -0.1 m/s, the env's rules: |phi_j| <= 0.9 pi, non-adjacent links >= half
+a link length apart): nonlinear Jellyfish (U posture) power, bending rate, torque rate; nonlinear Leech
+(straight chain) power. For each cell, K = 1 (one-harmonic starts) and then continuation in K (the
+K - 1 optimum as the start, plus perturbed starts where asked), up to K = 8 or until the gain K -> K + 1
+falls below 1 %. Every optimum: IPOPT's final scaled dual infeasibility, the complementarity, the KKT
+residual (relative projected gradient) and the admissibility on 400 and 2048 instants a period.
+
+    python experiments/convergence_in_k.py                 # the study (resumable: cells in the JSON are kept)
+    python experiments/convergence_in_k.py --curve         # then the cost-speed curve (also resumable)
+    python experiments/convergence_in_k.py --render        # markdown + figure from the JSON
+
+Writes experiments/results/convergence_in_k.{json,md}, experiments/results/cost_speed_curve.json and
+docs/figures/convergence_in_k.png. One core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
+
+from swimenv.gait.ipopt_solver import solve_gait_ipopt  # noqa: E402
+from swimenv.model import BodyParams, make_posture  # noqa: E402
+from swimenv.model.contact import TaskRules  # noqa: E402
+
+OUT_JSON = "experiments/results/convergence_in_k.json"
+OUT_MD = "experiments/results/convergence_in_k.md"
+CURVE_JSON = "experiments/results/cost_speed_curve.json"
+FIGURE = "docs/figures/convergence_in_k.png"
+CELLS = {  # cell: (posture, cost, one-harmonic starts, perturbed starts per K > 1)
+    "Jellyfish/power": ("u", "power", ("frequency-scaled",), 0),
+    "Jellyfish/bending_rate": ("u", "bending_rate", ("frequency-scaled",), 0),
+    "Jellyfish/torque_rate": ("u", "torque_rate", ("frequency-scaled", "large-slow", "asymmetric"), 1),
+    "Leech/power": ("straight", "power", ("frequency-scaled",), 0),
+}
+UNITS = {"power": ("mW", 1e3, "W"), "bending_rate": ("rad^2/s^2", 1.0, "rad^2/s^2"),
+         "torque_rate": ("nN^2 m^2/s^2", 1e18, "N^2 m^2/s^2")}
+SPEED = -0.1
+K_MAX = 8
+GAIN_STOP = 0.01
+CURVE_SPEEDS = (-0.04, -0.055, -0.07, -0.085, -0.1, -0.115, -0.13, -0.14)
+SOLVE = {"max_iter": 500, "max_cpu_time": 150.0}
+
+t_start = time.perf_counter()
+
+
+def log(*a) -> None:
+    print(f"[{time.perf_counter() - t_start:7.1f} s]", *a, flush=True)
+
+
+def load(path: str) -> dict:
+    if os.path.exists(path):
+        with open(path) as fh:
+            return json.load(fh)
+    return {}
+
+
+def save(path: str, obj: dict) -> None:
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(obj, fh, indent=1, default=float)
+    os.replace(tmp, path)
+
+
+def record(sol) -> dict:
+    """The JSON record of one IPOPT optimum (SI units)."""
+    g = sol.gait
+    return {"K": g.harmonics, "cost": g.mean_cost, "omega": g.omega, "v_x": float(g.v_mean[0]),
+            "peak_joint_angle": g.peak_joint_angle, "min_clearance": g.min_clearance, "amplitude": g.amplitude,
+            "kkt_residual": sol.kkt_residual, "kkt_programme": sol.kkt_programme,
+            "dual_infeasibility": sol.dual_infeasibility, "complementarity": sol.complementarity,
+            "primal_infeasibility": sol.primal_infeasibility, "status": sol.status, "iterations": sol.iterations,
+            "rounds": sol.rounds, "n_constraints": sol.n_constraints, "rule_margin": sol.rule_margin,
+            "admissible_400": sol.admissible_400.admissible, "admissible_2048": sol.admissible_2048.admissible,
+            "clearance_400": sol.admissible_400.min_clearance, "speed_multiplier": sol.speed_multiplier,
+            "start": sol.start, "starts": [[s.name, s.mean_cost, s.omega, bool(s.success)] for s in sol.starts],
+            "seconds": sol.solve_seconds, "mirror_symmetric": g.mirror_symmetric,
+            "joint_phasors": [[[float(c.real), float(c.imag)] for c in row] for row in g.joint_phasors]}
+
+
+def phasors_of(rec: dict) -> np.ndarray:
+    return np.array([[complex(a, b) for a, b in row] for row in rec["joint_phasors"]])
+
+
+def study(cells: list[str], k_max: int) -> None:
+    res = load(OUT_JSON)
+    res.setdefault("cells", {})
+    res["config"] = {"speed": SPEED, "k_max": k_max, "gain_stop": GAIN_STOP, "solve": SOLVE,
+                     "rules": "TaskRules(): joint limit 0.9 pi, clearance half a link length"}
+    for cell in cells:
+        posture_name, cost, starts, n_pert = CELLS[cell]
+        posture = make_posture(posture_name, BodyParams(), SPEED)
+        rows = res["cells"].setdefault(cell, {"rows": [], "done": False})
+        if rows["done"]:
+            log(cell, "done already")
+            continue
+        while True:
+            have = rows["rows"]
+            k = len(have) + 1
+            if k > k_max:
+                break
+            if have:
+                prev = have[-1]
+                init = [(f"K={prev['K']} optimum", phasors_of(prev), prev["omega"])]
+                kw = {"initial": init, "perturbed_starts": n_pert}
+            else:
+                kw = {"starts": starts}
+            log(cell, "K =", k)
+            try:
+                sol = solve_gait_ipopt(posture, cost, harmonics=k, rules=TaskRules(), **kw, **SOLVE)
+            except Exception as exc:  # noqa: BLE001 - a failed solve is a result too
+                log(cell, k, "failed:", exc)
+                have.append({"K": k, "error": str(exc)})
+                break
+            r = record(sol)
+            log(cell, k, f"cost {r['cost']:.6g} omega {r['omega']:.4g} KKT {r['kkt_residual']:.2g} "
+                f"(programme {r['kkt_programme']:.2g}) dual {r['dual_infeasibility']:.2g} admissible "
+                f"{r['admissible_2048']} {r['seconds']:.0f} s start {r['start']}")
+            have.append(r)
+            save(OUT_JSON, res)
+            if len(have) > 1 and "cost" in have[-2]:
+                gain = (have[-2]["cost"] - r["cost"]) / abs(have[-2]["cost"])
+                if gain < GAIN_STOP:
+                    log(cell, f"gain {gain:.3g} < {GAIN_STOP}: stop")
+                    break
+        rows["done"] = True
+        save(OUT_JSON, res)
+
+
+def best_row(rows: list[dict]) -> dict:
+    ok = [r for r in rows if "cost" in r and r["admissible_2048"]]
+    return min(ok, key=lambda r: r["cost"])
+
+
+def curve(cells: list[str]) -> None:
+    """C*(v) at CURVE_SPEEDS, K = 1 and the cell's best K, by continuation in speed from -0.1 m/s."""
+    res = load(OUT_JSON)
+    out = load(CURVE_JSON)
+    for cell in cells:
+        if cell not in res.get("cells", {}):
+            continue
+        posture_name, cost, _, _ = CELLS[cell]
+        rows = res["cells"][cell]["rows"]
+        best = best_row(rows)
+        k1 = rows[0]
+        unit = UNITS[cost][2]
+        entry = out.setdefault(cell, {"units": {"v": "mm/s (signed v_x)", "cost": unit}, "K_best": best["K"]})
+        entry["K_best"] = best["K"]
+        entry["speed_multiplier"] = {
+            "K1": k1["speed_multiplier"], "Kbest": best["speed_multiplier"],
+            "units": f"{unit} per m/s",
+            "convention": "dC*/dv_target at v_target = -0.1 m/s (signed v_x; C* the optimal period-mean cost): "
+                          "negative, swimming faster in -x costs more; the multiplier of |v_x - v_target| is its "
+                          "absolute value (an exact penalty needs a weight above it)"}
+        for label, start in (("K1", k1), ("Kbest", best)):
+            pts = entry.setdefault(label, [])
+            done = {round(p[0], 3) for p in pts}
+            # continuation outward from -0.1 m/s, each speed from its neighbour's optimum, omega scaled by speed
+            order = sorted(CURVE_SPEEDS, key=lambda v: abs(v - SPEED))
+            seeds = {SPEED: (phasors_of(start), start["omega"])}
+            for v in order:
+                if round(1e3 * v, 3) in done:
+                    continue
+                if abs(v - SPEED) < 1e-12:
+                    pts.append([1e3 * v, start["cost"]])
+                    continue
+                near = min(seeds, key=lambda u: abs(u - v))
+                ph, w = seeds[near]
+                posture = make_posture(posture_name, BodyParams(), v)
+                try:
+                    sol = solve_gait_ipopt(posture, cost, harmonics=start["K"], rules=TaskRules(), target_speed=v,
+                                           initial=[(f"{1e3 * near:.0f} mm/s optimum", ph, w * v / near)],
+                                           perturbed_starts=0, **SOLVE)
+                except Exception as exc:  # noqa: BLE001
+                    log(cell, label, v, "failed:", exc)
+                    continue
+                seeds[v] = (sol.gait.joint_phasors, sol.omega)
+                pts.append([1e3 * v, sol.mean_cost, sol.omega, sol.kkt_residual, bool(sol.converged)])
+                log(cell, label, f"v {1e3 * v:.0f} mm/s cost {sol.mean_cost:.5g} omega {sol.omega:.4g} "
+                    f"KKT {sol.kkt_residual:.2g} {sol.solve_seconds:.0f} s")
+                pts.sort(key=lambda p: p[0])
+                save(CURVE_JSON, out)
+        save(CURVE_JSON, out)
+
+
+def render() -> None:
+    res = load(OUT_JSON)
+    lines = ["# The least-cost gait converged in K (IPOPT)", "",
+             "`python experiments/convergence_in_k.py` (resumable; each solve bounded by IPOPT's max_iter "
+             f"{SOLVE['max_iter']} and max_cpu_time {SOLVE['max_cpu_time']:.0f} s a round). 18 links, target "
+             "v_x = -100 mm/s, the env's rules (|phi_j| <= 0.9 pi, non-adjacent links >= 2.98 mm apart), nonlinear "
+             "dynamics (eq. 1, rotation free). KKT = relative projected-gradient residual on the solved "
+             "constraints; dual inf = IPOPT's final scaled dual infeasibility; compl = max lambda_i g_i; "
+             "admissible = rules kept on 400 and 2048 instants a period; gain = (C_{K-1} - C_K) / C_{K-1}.", ""]
+    for cell, data in res.get("cells", {}).items():
+        cost = CELLS[cell][1]
+        unit, sc, _ = UNITS[cost]
+        lines += [f"## {cell}", "", f"| K | cost ({unit}) | gain | omega (rad/s) | peak joint (rad) | clearance (mm) | "
+                  "KKT | KKT (programme) | dual inf | compl | admissible 400/2048 | rule margin | solve (s) | start |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        prev = None
+        for r in data["rows"]:
+            if "error" in r:
+                lines.append(f"| {r['K']} | failed: {r['error']} | | | | | | | | | | | | |")
+                continue
+            gain = "" if prev is None else f"{100 * (prev - r['cost']) / abs(prev):.1f} %"
+            lines.append(f"| {r['K']} | {sc * r['cost']:.5g} | {gain} | {r['omega']:.2f} | {r['peak_joint_angle']:.3f} | "
+                         f"{1e3 * r['min_clearance']:.4f} | {r['kkt_residual']:.1e} | {r['kkt_programme']:.1e} | "
+                         f"{r['dual_infeasibility']:.1e} | {r['complementarity']:.1e} | "
+                         f"{r['admissible_400']}/{r['admissible_2048']} | {r['rule_margin']:.1e} | {r['seconds']:.0f} | "
+                         f"{r['start']} |")
+            prev = r["cost"]
+        lines.append("")
+        ok = [r for r in data["rows"] if "cost" in r]
+        if ok:
+            b = best_row(ok)
+            lines.append(f"Best known: {sc * b['cost']:.5g} {unit} at K = {b['K']} (omega {b['omega']:.2f} rad/s); "
+                         f"{sc * ok[0]['cost'] / (sc * b['cost']):.3f} x below the K = 1 optimum.")
+            lines.append("")
+    t1 = {c: d["rows"][0] for c, d in res.get("cells", {}).items() if d["rows"] and "seconds" in d["rows"][0]}
+    t5 = {c: d["rows"][4] for c, d in res.get("cells", {}).items() if len(d["rows"]) > 4 and "seconds" in d["rows"][4]}
+    if t5:
+        lines += ["## Solve time, K = 5 against K = 1", ""]
+        for c in t5:
+            lines.append(f"- {c}: K = 1 {t1[c]['seconds']:.0f} s ({t1[c]['iterations']} IPOPT iterations), K = 5 "
+                         f"{t5[c]['seconds']:.0f} s ({t5[c]['iterations']} iterations, from K = 4): ratio "
+                         f"{t5[c]['seconds'] / t1[c]['seconds']:.2f}")
+        lines.append("")
+    os.makedirs(os.path.dirname(OUT_MD), exist_ok=True)
+    with open(OUT_MD, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    log("wrote", OUT_MD)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for cell, data in res.get("cells", {}).items():
+        ok = [r for r in data["rows"] if "cost" in r]
+        if not ok:
+            continue
+        ks = [r["K"] for r in ok]
+        rel = [r["cost"] / ok[0]["cost"] for r in ok]
+        ax.plot(ks, rel, "o-", label=cell)
+    ax.set_xlabel("harmonics K")
+    ax.set_ylabel("optimal cost C*_K / C*_1")
+    ax.set_title("Least-cost gait under the env's rules, -100 mm/s (IPOPT)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(FIGURE), exist_ok=True)
+    fig.savefig(FIGURE, dpi=110)
+    log("wrote", FIGURE)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cells", default=",".join(CELLS), help="comma-separated cells")
+    ap.add_argument("--k-max", type=int, default=K_MAX)
+    ap.add_argument("--curve", action="store_true", help="the cost-speed curve (after the study)")
+    ap.add_argument("--render", action="store_true", help="only the markdown and the figure")
+    a = ap.parse_args()
+    cells = [c.strip() for c in a.cells.split(",") if c.strip()]
+    unknown = [c for c in cells if c not in CELLS]
+    if unknown:
+        raise SystemExit(f"unknown cells {unknown}; choose from {list(CELLS)}")
+    if not a.render:
+        if a.curve:
+            curve(cells)
+        else:
+            study(cells, a.k_max)
+    render()
+
+
+if __name__ == "__main__":
+    main()
