@@ -23,7 +23,6 @@ ENFORCED_STEPS = 500  # RK4 steps per period for the enforced-gait velocity (con
 MAX_LINKS = 100
 MAX_HARMONICS = 8
 MAX_ITER = 5000
-DEFAULT_STARTS_TEXT = "frequency-scaled,large-slow,asymmetric"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -44,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"with --model nonlinear: harmonics K, 1..{MAX_HARMONICS}")
     p.add_argument("--starts", default=None,
                    help="with --model nonlinear: comma-separated starts (frequency-scaled, large-slow, asymmetric, "
-                        "amplitude; default frequency-scaled,large-slow,asymmetric)")
+                        "amplitude; default: the solver's)")
     p.add_argument("--max-iter", type=int, default=None,
                    help=f"with --model nonlinear: optimiser iterations per start, 1..{MAX_ITER} (default 300)")
     p.add_argument("--joint-limit", type=float, default=None, metavar="RAD",
@@ -218,9 +217,11 @@ def run(args: argparse.Namespace) -> int:
         float_in("--joint-limit", args.joint_limit, 0.0, float(np.pi), lo_open=True, unit="rad")
     if args.contact_clearance is not None:
         float_in("--contact-clearance", args.contact_clearance, 0.0, 1.0, unit="m")
-    starts = tuple(tok.strip() for tok in str(args.starts or DEFAULT_STARTS_TEXT).split(",") if tok.strip())
-    if not starts:
-        raise ValueError(f"--starts must name at least one start, got {args.starts!r}")
+    starts = None  # the solver's default starts
+    if args.starts is not None:
+        starts = tuple(tok.strip() for tok in str(args.starts).split(",") if tok.strip())
+        if not starts:
+            raise ValueError(f"--starts must name at least one start, got {args.starts!r}")
     body = BodyParams(n_links=args.links, actuated=args.actuated)
     posture = make_posture(args.posture, body, args.speed)
     if nonlinear:
