@@ -6,9 +6,12 @@
 * :mod:`swimenv.envs.config`: the validated kwargs (:class:`SwimmerConfig`, their bounds);
   :mod:`swimenv.envs.model_cache`: the derived model, cached (:func:`build_model`);
   :mod:`swimenv.envs.core`: the batched core both envs use; :mod:`swimenv.envs.render`: drawing.
+* :mod:`swimenv.envs.gait_mode`, :mod:`swimenv.envs.oscillator`: the per-stroke gait and the policy-driven
+  oscillator action modes.
 
-Registered ids (after ``import swimenv``, or as ``"swimenv:swimenv/Jellyfish-v0"``):
-``swimenv/Jellyfish-v0`` (U posture) and ``swimenv/Leech-v0`` (straight chain).
+Registered ids (after ``import swimenv``, or as ``"swimenv:swimenv/Jellyfish-v1"``):
+``swimenv/Jellyfish-v1`` (U posture) and ``swimenv/Leech-v1`` (straight chain), the v1 reward
+(docs/reward.md); ``-v0``: the reward of the study's committed runs.
 """
 
 from swimenv.envs.core import SwimmerConfig, SwimmerCore, build_model

@@ -31,10 +31,27 @@ __all__ = ["SwimmerConfig", "SwimmerArgumentTypeError", "KWARG_BOUNDS", "DEFAULT
 # of such a policy was wrong by up to a sign (benchmarks/servo_integration_study.py), at 0.25 ms
 # (lambda*h = -0.38) it agrees with 62.5 us to ~2%.
 # the gait mode (swimenv/envs/gait_mode.py) tracks its commanded gait with torques held over 1 ms
-DEFAULT_CONTROL_DT = {"torque": 1e-3, "servo": 5e-3, "gait": 1e-3}  # s
-MAX_RK4_STEP = {"torque": 1e-3, "servo": 2.5e-4, "gait": 1e-3}  # s
+# the oscillator mode (swimenv/envs/oscillator.py) decides every 20 ms and tracks with the servo at 0.25 ms
+DEFAULT_CONTROL_DT = {"torque": 1e-3, "servo": 5e-3, "gait": 1e-3, "oscillator": 2e-2}  # s
+MAX_RK4_STEP = {"torque": 1e-3, "servo": 2.5e-4, "gait": 1e-3, "oscillator": 2.5e-4}  # s
 
-ACTION_MODES = ("torque", "servo", "gait")
+ACTION_MODES = ("torque", "servo", "gait", "oscillator")
+SPEED_PENALTIES = ("quadratic", "exact")
+# w_speed when not given: 50 for the quadratic penalty (v0). For the exact penalty (v1) 3 mu, mu = |v*| dC*/dv
+# / c_ref the speed constraint's Lagrange multiplier of the cell's K = 1 optimum (posture, cost; the default
+# body, target -0.1 m/s), rounded up to 0.1: in a v1 episode the speed term counts for (6 - 2) / 6 of the
+# steps, so the return's weight, 2 mu, is twice the multiplier (docs/reward.md, tests/test_reward_v1.py).
+# Any other set-up gets the largest, DEFAULT_W_SPEED["exact"].
+EXACT_W_SPEED = {("u", "power"): 4.1, ("u", "bending_rate"): 7.1, ("u", "torque_rate"): 10.1,
+                 ("straight", "power"): 6.7, ("straight", "bending_rate"): 7.7, ("straight", "torque_rate"): 38.2}
+DEFAULT_W_SPEED = {"quadratic": 50.0, "exact": 38.2}
+
+
+def default_w_speed(penalty: str, posture: str, cost: str, target_speed: float, n_links: int) -> float:
+    """w_speed when it is not given (see :data:`EXACT_W_SPEED`)."""
+    if penalty == "exact" and target_speed == -0.1 and n_links == 18:
+        return EXACT_W_SPEED.get((posture, cost), DEFAULT_W_SPEED["exact"])
+    return DEFAULT_W_SPEED[penalty]
 DYNAMICS = ("nonlinear", "bilinear")
 BACKENDS = ("numba", "numpy")
 
@@ -75,6 +92,12 @@ KWARG_BOUNDS: dict[str, tuple[float, float]] = {
     "phase_clock": (1e-2, 1e4),
     "c_ref": (1e-30, 1e30),
     "gait_omega": (1e-2, 1e4),
+    "speed_tau_periods": (1e-2, 1e3),
+    "speed_warmup": (0.0, 1e4),  # s
+    "osc_amplitude": (0.0, 2 * math.pi),  # rad
+    "osc_amplitude_zero": (0.0, 2 * math.pi),  # rad
+    "osc_omega_min": (1e-2, 1e4),  # rad/s
+    "osc_omega_max": (1e-2, 1e4),
 }
 
 
@@ -123,7 +146,7 @@ class SwimmerConfig:
     torque_margin: float = 3.0
     torque_limit: Any = None
     w_cost: float = 1.0
-    w_speed: float = 50.0
+    w_speed: float | None = None
     reward_floor: float = 100.0
     obs_noise: float = 0.0
     phase_clock: Any = None
@@ -142,6 +165,14 @@ class SwimmerConfig:
     gait_amplitude: float | None = None
     gait_omega_range: float = 4.0
     gait_center: str = "zero"
+    speed_penalty: str = "quadratic"
+    speed_tau_periods: float = 6.0
+    speed_warmup: float = 0.0
+    osc_amplitude: float | None = None
+    osc_amplitude_zero: float = 0.1
+    osc_omega_min: float = 5.0
+    osc_omega_max: float = 100.0
+    osc_tracking: str = "feedforward"
     backend: str | None = None
 
     def __post_init__(self) -> None:
@@ -212,8 +243,14 @@ class SwimmerConfig:
         for name in ("episode_seconds", "torque_margin", "reward_floor", "servo_kp", "servo_margin", "joint_limit",
                      "max_rate", "max_speed"):
             s(name, num(name))
+        # the reward's speed term (issue 20): quadratic (v0) or exact penalty; w_speed None = its default
+        s("speed_penalty", choice("speed_penalty", SPEED_PENALTIES))
+        if self.w_speed is None:
+            s("w_speed", default_w_speed(self.speed_penalty, self.posture, self.cost, self.target_speed, self.n_links))
         for name in ("w_cost", "w_speed", "obs_noise", "reset_noise", "servo_kd"):
             s(name, num(name, allow_zero=True))
+        for name in ("speed_tau_periods", "speed_warmup"):
+            s(name, num(name, allow_zero=name == "speed_warmup"))
         if self.episode_seconds < dt:
             raise ValueError(f"episode_seconds ({self.episode_seconds}) must be at least one control period ({dt})")
         if abs(self.target_speed) >= self.max_speed:
@@ -287,6 +324,18 @@ class SwimmerConfig:
             err = ValueError if isinstance(gc, str) else SwimmerArgumentTypeError
             raise err(f"gait_center must be the string 'zero' (a = 0 is no stroke) or 'paper' (a = 0 is the paper's "
                       f"optimal gait), got {_short(gc)}")
+
+        # the policy-driven oscillator (action_mode="oscillator", swimenv.envs.oscillator)
+        amp_default = self.osc_amplitude is None
+        s("osc_amplitude", num("osc_amplitude", min(self.joint_limit, 2 * math.pi) if amp_default else None))
+        for name in ("osc_amplitude_zero", "osc_omega_min", "osc_omega_max"):
+            s(name, num(name))
+        if self.action_mode == "oscillator" and not self.osc_amplitude_zero < self.osc_amplitude:
+            raise ValueError(f"osc_amplitude_zero ({self.osc_amplitude_zero} rad) must be below osc_amplitude "
+                             f"({self.osc_amplitude} rad{', the joint_limit' if amp_default else ''})")
+        if not self.osc_omega_min < self.osc_omega_max:
+            raise ValueError(f"osc_omega_min ({self.osc_omega_min}) must be below osc_omega_max ({self.osc_omega_max}) rad/s")
+        s("osc_tracking", choice("osc_tracking", ("feedforward", "servo")))
 
         # the simulation backend (issue 9): the compiled control step whenever numba imports
         if self.backend is None:

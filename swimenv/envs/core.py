@@ -115,7 +115,8 @@ class SwimmerCore:
         self.target = abs(cfg.target_speed)
         # the speed average's two cascaded exponential stages, each exact for a velocity held at its
         # period mean: alpha = 1 - exp(-dt / (tau / 2))
-        self.speed_tau = cfg.speed_tau if cfg.speed_tau is not None else SPEED_TAU_PERIODS * m.gait_period
+        # (speed_tau_periods nominal periods, SPEED_TAU_PERIODS by default; the -v1 ids pass speed_tau = 1 s)
+        self.speed_tau = cfg.speed_tau if cfg.speed_tau is not None else cfg.speed_tau_periods * m.gait_period
         self.speed_alpha = -math.expm1(-2.0 * cfg.control_dt / self.speed_tau)
         # self-contact: non-adjacent links closer than this end the episode (0 disables)
         self.clearance = cfg.rules.clearance_for(ch.body)
@@ -455,7 +456,13 @@ class SwimmerCore:
         v_target = self.direction * self.target
         err = (vbar - v_target) / self.target
         with np.errstate(over="ignore", invalid="ignore"):
-            r = -cfg.w_cost * cost_rate / self.model.c_ref - cfg.w_speed * (err * err).sum(axis=1)
+            sq = (err * err).sum(axis=1)
+            # the speed term: quadratic (v0), or the exact penalty |v̄ - v*| / |v*| (v1, docs/reward.md),
+            # counted for the control periods that end after the warm-up ``speed_warmup``
+            pen = np.sqrt(sq) if cfg.speed_penalty == "exact" else sq
+            if cfg.speed_warmup > 0.0:
+                pen = np.where(self.t > cfg.speed_warmup + 1e-9, pen, 0.0)
+            r = -cfg.w_cost * cost_rate / self.model.c_ref - cfg.w_speed * pen
         r = np.where(np.isfinite(r), r, -cfg.reward_floor)
         r = np.maximum(r, -cfg.reward_floor)
         terminated = div_now | contact_now

@@ -1,4 +1,4 @@
-"""The single swimmer environment, :class:`SwimmerEnv` (``swimenv/Jellyfish-v0``, ``swimenv/Leech-v0``)."""
+"""The single swimmer environment, :class:`SwimmerEnv` (``swimenv/Jellyfish-v1``, ``swimenv/Leech-v1``; ``-v0``)."""
 
 from __future__ import annotations
 
@@ -141,6 +141,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     * ``swimenv/Jellyfish-v0``: the paper's case study, the "U" posture (link angles from
       pi - 0.068 to 0.068 rad), two arms pushing a central body, target v_x = -0.1 m/s.
     * ``swimenv/Leech-v0``: the straight chain, undulatory swimming, target v_x = -0.1 m/s.
+    * ``swimenv/Jellyfish-v1``, ``swimenv/Leech-v1``: the same bodies with the v1 reward and episode
+      (see Version History).
 
     The body is open-loop unstable about the nominal posture (real eigenvalues up to ~+110 1/s
     for the U posture), so holding a gait needs fast feedback. ``benchmarks/control_period_study.py``
@@ -183,6 +185,29 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
       trajectory); ``info`` holds their means plus ``steps``, ``omega`` and ``clip_fraction``. Needs
       every joint actuated. The paper's optimal gaits lie inside the action space; commanding the
       paper's gait on the bilinear body gives the solver's speed and cost to 0.4% (tests/test_gait_mode.py).
+    * ``action_mode="oscillator"``: a policy-driven oscillator (the CPG-RL idea; :mod:`swimenv.envs.oscillator`),
+      one decision every ``control_dt`` (default 20 ms, a whole number of 2 ms tracking periods).
+      ``Box(-1, 1, (2 l + 1,))`` (35 by default); the env integrates one phase psi continuously
+      (psi += omega h, no jump when omega changes) and commands phi*_j = phi_eta,j + s(t) A_j sin(psi + delta_j)
+      (s: a smooth ramp over the first nominal period after a reset), tracked by the servo (PD inside the
+      integrator, 0.25 ms RK4 steps) with the inverse-dynamics feedforward of the env's model as its set-point
+      shift (``osc_tracking="feedforward"``, default; ``"servo"``: the plain servo on phi*):
+
+      | Index        | Action (a in [-1, 1])                                      | a = -1              | a = 0         | a = 1     |
+      |--------------|------------------------------------------------------------|---------------------|---------------|-----------|
+      | 0 … l-1      | amplitude A_j = A_0 (A_max / A_0)^a (rad)                   | A_0^2/A_max (3.5 mrad) | A_0 = 0.1 rad | A_max = 0.9 pi |
+      | l … 2l-1     | phase offset delta_j = -2 pi j / l + pi a (rad)             | -pi off the wave    | a travelling wave of one body length | +pi off |
+      | 2l           | frequency omega = w_min (w_max / w_min)^((a + 1)/2) (rad/s) | w_min = 5           | 22.4          | w_max = 100 |
+
+      (A_max = ``osc_amplitude``, A_0 = ``osc_amplitude_zero``, [w_min, w_max] = [``osc_omega_min``,
+      ``osc_omega_max``].) a = 0 is that wave at 0.1 rad and 22.4 rad/s: held, the Leech swims -56 mm/s
+      and the Jellyfish +1 mm/s, no self-contact; no stroke (the zero-stroke saddle, where the return's
+      gradient in the policy mean vanishes) is outside the action space. The K = 1 gait
+      phi_eta + Re[phi_hat e^{i omega t}] is A = |phi_hat|, delta = arg phi_hat + pi/2
+      (``oscillator_action_of_gait``): the K = 1 optimum held constant swims within 0.2% of the
+      optimiser's speed and cost on both bodies (tests/test_oscillator_mode.py). The reward of a
+      decision is the mean of its 2 ms periods' rewards (~ -1 at the optimum); ``info`` adds
+      ``omega`` and ``phase``. The feedforward needs every joint actuated.
 
     Out-of-range actions are clipped to [-1, 1]; a NaN or infinite action raises ``ValueError``.
 
@@ -200,6 +225,15 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | 2n+3             | heading error: mean link angle minus nominal, wrapped (rad)         | -pi      | pi      |
     | 2n+4, 2n+5       | sin, cos of ``phase_clock`` x time (only with ``phase_clock``)      | -1       | 1       |
 
+    In oscillator mode 2 l + 3 entries follow (after the clock, if any), noise-free:
+
+    | Index (from k = end of the above) | Observation                                | Min    | Max     |
+    |-----------------------------------|--------------------------------------------|--------|---------|
+    | k, k+1                            | sin psi, cos psi of the oscillator's phase | -1     | 1       |
+    | k+2 … k+l+1                       | amplitudes A_j now (rad)                   | -A_max | A_max   |
+    | k+l+2 … k+2l+1                    | phase offsets delta_j now, wrapped (rad)   | -pi    | pi      |
+    | k+2l+2                            | frequency omega now (rad/s)                | -w_max | w_max   |
+
     "Along the target direction" is positive when swimming the right way (for the default
     target -0.1 m/s it is -v_x); "across" is the component rotated +90 degrees from it.
     ``obs_noise`` adds Gaussian noise of standard deviation ``obs_noise`` times a per-entry scale
@@ -209,7 +243,17 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
 
     Each step (one control period dt):
 
-        r = -w_cost * c̄ / c_ref - w_speed * |v̄ - v_target|^2 / |v_target|^2,
+        r = -w_cost * c̄ / c_ref - w_speed * |v̄ - v_target|^2 / |v_target|^2      (speed_penalty="quadratic", v0)
+        r = -w_cost * c̄ / c_ref - w_speed * |v̄ - v_target| / |v_target|        (speed_penalty="exact", v1)
+
+    the speed term counted only for control periods that end after ``speed_warmup`` (0 in v0, 2 s in
+    v1). The exact penalty makes the speed-constrained optimum the reward's maximiser when w_speed
+    exceeds the constraint's Lagrange multiplier mu = |v*| dC*/dv / c_ref (of the K = 1 optimum: 1.35 to
+    12.7 over the study's six nonlinear cells). Its default (``w_speed=None``) is 3 mu of the cell
+    (``swimenv.envs.config.EXACT_W_SPEED``: 4.1 Jellyfish power ... 38.2 Leech torque rate; 38.2 for any
+    other set-up): the speed term counts for 4 of a v1 episode's 6 s, so the return weighs it 2 mu
+    (docs/reward.md). The quadratic penalty of weight 50 puts the maximiser ~mu/100 below the target
+    (1.4% on Jellyfish power, 13% on Leech torque rate).
 
     * c̄: the Table I integrand of ``cost`` averaged over the control period (integrated with the
       trajectory by RK4, i.e. at its stages with its weights; exact for power under a held torque;
@@ -233,7 +277,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     held torque over dt; in servo mode (twenty 0.25 ms steps) it sees the torque's motion inside
     the period.
 
-    Defaults w_cost = 1, w_speed = 50: on the bilinear body the cost grows about linearly with
+    Defaults w_cost = 1, w_speed = 50 (quadratic; exact: 3 mu): on the bilinear body the cost grows about linearly with
     the speed at a fixed gait shape, so the reward's optimum lies at ~99% of the target speed with
     the minimum cost there, where r ≈ -1 per step. The reward is a Python float.
 
@@ -295,7 +339,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `episode_seconds` | float         | `2.0`         | time limit (s) |
     | `torque_margin`   | float         | `3.0`         | torque limit / expert's peak torque |
     | `torque_limit`    | float / list  | `None`        | explicit per-joint limits (N m), overriding the margin |
-    | `w_cost`, `w_speed` | float       | `1`, `50`     | reward weights |
+    | `w_cost`, `w_speed` | float       | `1`, `None`   | reward weights; `w_speed` None = 50 (quadratic) or 3 mu (exact) |
     | `reward_floor`    | float         | `100`         | r_max: per-step reward floor and divergence penalty rate |
     | `obs_noise`       | float         | `0`           | relative observation noise |
     | `phase_clock`     | float / "gait"| `None`        | add sin/cos of a clock at this frequency (rad/s); "gait" = the optimal gait's |
@@ -303,7 +347,13 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `servo_kp`, `servo_kd`, `servo_margin` | float | 3e-5, 9e-8, 2 | servo gains and set-point range margin |
     | `joint_limit`, `max_rate`, `max_speed` | float | 0.9 pi, 500, 1 | divergence limits |
     | `contact_clearance` | float       | `None`        | self-contact rule (m): smallest distance of non-adjacent links; None = half a link length, 0 = off |
-    | `speed_tau`       | float         | `None`        | time constant of the reward's speed average (s); None = 6 nominal gait periods |
+    | `speed_tau`       | float         | `None`        | time constant of the reward's speed average (s); None = `speed_tau_periods` nominal gait periods (v1: 1 s) |
+    | `speed_tau_periods` | float       | `6`           | the average's mean delay in nominal gait periods when `speed_tau` is None, in [1e-2, 1e3] |
+    | `speed_penalty`   | str           | `"quadratic"` | `"quadratic"` (v0) or `"exact"` (v1): see Rewards; `w_speed` None = 50 / 3 mu |
+    | `speed_warmup`    | float         | `0`           | the speed term counts after this time (s), in [0, 1e4] (v1: 2) |
+    | `osc_amplitude`, `osc_amplitude_zero` | float | `None`, `0.1` | oscillator mode: A_max (None = `joint_limit`) and the amplitude of a = 0 (rad), 0 < A_0 < A_max <= 2 pi |
+    | `osc_omega_min`, `osc_omega_max` | float | `5`, `100` | oscillator mode: frequency range (rad/s), in [1e-2, 1e4], min < max |
+    | `osc_tracking`    | str           | `"feedforward"` | oscillator mode: `"feedforward"` (servo + inverse-dynamics set-point shift) or `"servo"` (the plain servo) |
     | `gait_harmonics`  | int           | `1`           | gait mode: harmonics K per decision, 1..8 |
     | `gait_amplitude`  | float         | `None`        | gait mode: bound A on each phasor component (rad), in (0, 2 pi]; None = `joint_limit` |
     | `gait_omega_range` | float        | `4`           | gait mode: frequency range factor F, omega in [omega*/F, F omega*], F in (1, 100] |
@@ -369,7 +419,16 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: the quadratic speed penalty (w_speed 50) on a speed average of 6 nominal gait periods, counted
+      from t = 0, 2 s episodes. (Within v0 the speed average became the second-order one and the
+      self-contact rule was added.) The study's committed runs (``experiments/runs``) are v0, so v0 stays.
+    * v1 (issue 20 item 2, issue 18 item 5): ``speed_penalty="exact"`` (w_speed 3 mu: the reward's
+      maximiser is the constrained optimum), ``speed_tau=1`` s, ``speed_warmup=2`` s, ``episode_seconds=6``:
+      a periodic gait's return is that of its steady strokes (the speed term of the Jellyfish power K = 1
+      optimum over the episode is 1.2% of its cost term, 0.7% at steady state; with the exact penalty from
+      t = 0 on the 6-period average it would be 9.9%). Along the
+      optimal cost-speed curve at 0.9 ... 1.1 x the target the mean reward peaks on target in every
+      cell (tests/test_reward_v1.py, docs/reward.md). The observation, actions and dynamics are v0's.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 50}
