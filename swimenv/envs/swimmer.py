@@ -386,9 +386,11 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `gait_omega_range` | (1, 100] | `gait_center` | "zero", "paper" |
     | `num_envs` (vector env) | int in [1, 65536] | `backend` | None, "numba", "numpy" |
 
-    The largest sizes stay within memory and minutes: ``n_links = 100`` builds in ~5 s (the gait
-    solve; warm numba cache) and a step takes milliseconds; ``num_envs = 65536`` bodies of 100 links
-    hold 1.0 GB and step (torque) in ~12 s on one core. ``num_envs`` is bounded in the native vector
+    The largest sizes stay within memory and minutes: ``make`` + ``reset`` with ``n_links = 100``
+    take 3.4 s of CPU (the gait solve; 6.8 s wall on a loaded 2-core machine) and a step milliseconds;
+    the first env of a fresh install compiles the numba kernels once for every size (~20 s of CPU, at
+    its first step; later processes load them from ``__pycache__``). ``num_envs = 65536`` bodies of
+    100 links hold 1.0 GB and step (torque) in ~12 s on one core (``benchmarks/bench_env.py``). ``num_envs`` is bounded in the native vector
     env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``, the default for these ids);
     Gymnasium's ``"sync"`` / ``"async"`` modes build one single env per sub-env themselves.
 
