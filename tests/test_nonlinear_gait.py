@@ -131,6 +131,18 @@ def test_steady_velocity_bilinear_returns_theorem1(posture, paper):
     assert g.amplitude == pytest.approx(10.0, rel=1e-6)
 
 
+def test_rules_amplitude_bound_gives_theorem1_yardstick(posture, paper):
+    """The bilinear body's K = 1 yardstick: the bound carried by the rules (TaskRules.amplitude_bound = 10,
+    the paper's ||theta_hat||^2 <= 10) is honoured like the argument, so Theorem 1's model returns the
+    paper's optimum (same tolerances as above)."""
+    g = solve_nonlinear_gait(posture, "power", dynamics="bilinear", steady_velocity=True,
+                             rules=TaskRules(amplitude_bound=10.0), starts=("frequency-scaled",))
+    assert g.amplitude_bound == 10.0
+    assert g.mean_cost == pytest.approx(paper.mean_cost, rel=1e-5)
+    assert g.omega == pytest.approx(paper.omega, rel=1e-4)
+    assert g.amplitude == pytest.approx(10.0, rel=1e-6)
+
+
 def test_default_rules_optimum_beats_every_known_gait(posture, default_optimum):
     g = default_optimum
     assert g.v_mean[0] == pytest.approx(-0.1, rel=1e-3) and abs(g.v_mean[1]) < 1e-6 and abs(g.rho) < 1e-6

@@ -1,6 +1,7 @@
 """``swimenv solve``: the globally optimal harmonic gait of the bilinear model (Theorem 1 with the Pareto
 amplitude bound), or with ``--model nonlinear`` the least-cost K-harmonic periodic gait of the nonlinear
-model (eq. 1) under the task's rules (:func:`swimenv.gait.nonlinear.solve_nonlinear_gait`)."""
+model (eq. 1) under the task's rules (:func:`swimenv.gait.ipopt_solver.solve_gait_ipopt`: IPOPT on the
+collocation programme of :mod:`swimenv.gait.nonlinear`)."""
 
 from __future__ import annotations
 
@@ -129,17 +130,17 @@ def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *
     ``v_nonlinear`` the periodic-mean velocity of the optimised gait on eq. (1) and ``v_bilinear`` that of
     the same joint angles on eq. (3) (each swapped when ``dynamics="bilinear"``).
     """
-    from swimenv.gait.nonlinear import solve_nonlinear_gait
+    from swimenv.gait.ipopt_solver import ONE_HARMONIC_STARTS, solve_gait_ipopt
     from swimenv.gait.periodic import PeriodicProblem
     from swimenv.gait.solver import _as_bilinear
     from swimenv.model import Chain
 
     bm = _as_bilinear(posture)
-    from swimenv.gait.nonlinear import DEFAULT_STARTS
-
-    g = solve_nonlinear_gait(posture, cost, harmonics=harmonics, dynamics=dynamics, rules=rules,
-                             amplitude_bound=bound, symmetric=symmetric,
-                             starts=DEFAULT_STARTS if starts is None else tuple(starts), max_iter=max_iter)
+    # IPOPT on the collocation programme; K > 1 by continuation in K from the K = 1 optimum
+    sol = solve_gait_ipopt(posture, cost, harmonics=harmonics, dynamics=dynamics, rules=rules,
+                           amplitude_bound=bound, symmetric=symmetric,
+                           starts=ONE_HARMONIC_STARTS if starts is None else tuple(starts), max_iter=max_iter)
+    g = sol.gait
     other = "bilinear" if dynamics == "nonlinear" else "nonlinear"
     prob = PeriodicProblem(Chain(posture.body), posture.eta, cost, harmonics=g.harmonics, dynamics=other, bilinear=bm)
     pp = prob.join(g.joint_phasors, g.omega)
@@ -180,6 +181,14 @@ def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *
         "contact_clearance": g.contact_clearance,
         "rho": g.rho,
         "kkt_residual": g.kkt_residual,
+        "kkt_programme": sol.kkt_programme,
+        "ipopt_status": sol.status,
+        "ipopt_iterations": sol.iterations,
+        "dual_infeasibility": sol.dual_infeasibility,
+        "complementarity": sol.complementarity,
+        "speed_multiplier": sol.speed_multiplier,
+        "admissible_400": sol.admissible_400.admissible,
+        "rule_margin": sol.rule_margin,
         "start": g.start,
         "torque_phasor": _pairs(u1),
         "theta_phasor": _pairs(th1),
@@ -250,6 +259,9 @@ def run(args: argparse.Namespace) -> int:
               f"min clearance {1e3 * rec['min_clearance']:.4g} mm, mirror symmetric: {rec['mirror_symmetric']}")
         print(f"  periodic mean v_x: nonlinear {1e3 * rec['v_nonlinear']:.2f} mm/s, bilinear "
               f"{1e3 * rec['v_bilinear']:.2f} mm/s (same joint angles); KKT residual {rec['kkt_residual']:.2g}")
+        print(f"  IPOPT: {rec['ipopt_status']}, {rec['ipopt_iterations']} iterations, scaled dual infeasibility "
+              f"{rec['dual_infeasibility']:.2g}, complementarity {rec['complementarity']:.2g}; admissible on 400 "
+              f"instants: {rec['admissible_400']}; dC*/dv_target {rec['speed_multiplier']:.4g} {unit} per m/s")
         print(f"  solve time {rec['solve_seconds']:.2f} s (best start: {rec['start']})")
         return 0
     print(f"optimal {cost} gait, {args.posture} posture, n = {rec['links']}, v_x = {rec['speed']:g} m/s, "

@@ -407,7 +407,8 @@ class _Run:
 
 
 def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, check_points: int, select_margin: float,
-               max_iter: int, max_cpu_time: float, tol: float, max_rounds: int = 5, print_level: int = 0) -> _Run:
+               max_iter: int, max_cpu_time: float, tol: float, max_rounds: int = 5, print_level: int = 0,
+               mu_init: float | None = None) -> _Run:
     """Solve prog from z0 with IPOPT. Rounds: re-select the rows where the solution left the selected
     set behind (cold start from it); then raise the rows' margin by what the gait dips below a rule
     between the instants on the check grid (warm start, same rows), until admissible."""
@@ -482,6 +483,8 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
                 "ipopt.max_iter": int(max_iter), "ipopt.max_cpu_time": float(max_cpu_time),
                 "ipopt.mu_strategy": "adaptive", "ipopt.bound_relax_factor": 0.0}
         kw = {}
+        if mu_init is not None and rounds == 1:  # a start near an optimum: a small first barrier parameter
+            opts["ipopt.mu_init"] = float(mu_init)
         if lam_g is not None:  # same rows, shifted bounds: warm start from the last KKT point
             opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-8,
                          "ipopt.warm_start_bound_push": 1e-9, "ipopt.warm_start_mult_bound_push": 1e-9,
@@ -582,7 +585,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                      initial: list | tuple | None = None, perturbed_starts: int = 1, seed: int = 0,
                      points: int | None = None, constraint_points: int | None = None, check_points: int = 2048,
                      select_margin: float = 0.3, max_iter: int = 600, max_cpu_time: float = 300.0,
-                     tol: float = 1e-9, steady_velocity: bool = False, print_level: int = 0) -> IpoptSolution:
+                     tol: float = 1e-9, steady_velocity: bool = False, print_level: int = 0,
+                     mu_init: float | None = None) -> IpoptSolution:
     """The least-cost K-harmonic periodic gait under the task's rules, by IPOPT (module docstring).
 
     :param posture: a :class:`~swimenv.model.posture.NominalPosture`.
@@ -606,6 +610,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
     :param max_iter, max_cpu_time, tol: IPOPT's settings, per start and exchange round.
     :param steady_velocity: Theorem 1's steady-velocity bilinear model (with ``dynamics="bilinear"``).
     :param print_level: IPOPT's print level (0 silent, 5 its iteration log).
+    :param mu_init: IPOPT's first barrier parameter (default IPOPT's 0.1); small (1e-6) for a start that is
+        already close to the optimum (continuation in the target speed).
     :raises UnreachableTargetError: no start reaches an admissible point at the target speed.
     """
     from swimenv.gait.solver import _as_bilinear, mirror_map
@@ -678,7 +684,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
         try:
             z0 = prog.z_of(prob.join(ph, w))
             run = _ipopt_run(prog, z0, constraint_points=Mc, check_points=check_points, select_margin=select_margin,
-                             max_iter=max_iter, max_cpu_time=max_cpu_time, tol=tol, print_level=print_level)
+                             max_iter=max_iter, max_cpu_time=max_cpu_time, tol=tol, print_level=print_level,
+                             mu_init=mu_init)
             vals, _, x = prog.evaluate(run.z)
         except PeriodicSolveError:
             ends.append(StartResult(name, np.nan, np.nan, np.nan, np.inf, False, 0, False))

@@ -1,0 +1,137 @@
+"""IPOPT on the collocation programme (swimenv.gait.ipopt_solver): KKT points, admissibility, the SLSQP
+optimum reproduced, and an independent simulation of a returned optimum.
+
+The solves share two module fixtures (nonlinear Jellyfish power at -0.1 m/s, K = 1 from the
+frequency-scaled start, K = 2 by continuation from it): a few minutes on one core.
+"""
+
+import numpy as np
+import pytest
+
+from swimenv.gait.ipopt_solver import KKT_TARGET, admissibility, solve_gait_ipopt
+from swimenv.gait.lemma import GaitError
+from swimenv.model import BodyParams, make_posture, simulate
+from swimenv.model.contact import TaskRules, min_clearance
+
+# experiments/results/nonlinear_optimum.json: SLSQP's K = 1 optimum (KKT 3.2e-6), the rules' defaults
+SLSQP_K1_COST = 0.6512e-3  # W (0.6512 mW, 4 digits as published)
+SLSQP_K1_OMEGA = 25.03  # rad/s
+
+
+@pytest.fixture(scope="module")
+def posture():
+    return make_posture("u", BodyParams(), -0.1)
+
+
+@pytest.fixture(scope="module")
+def k1(posture):
+    return solve_gait_ipopt(posture, "power", harmonics=1, starts=("frequency-scaled",))
+
+
+@pytest.fixture(scope="module")
+def k2(posture, k1):
+    return solve_gait_ipopt(posture, "power", harmonics=2, initial=[k1], perturbed_starts=0)
+
+
+@pytest.mark.parametrize("which", ["k1", "k2"])
+def test_kkt_point_and_admissible(request, posture, which):
+    sol = request.getfixturevalue(which)
+    g = sol.gait
+    assert sol.kkt_residual <= KKT_TARGET, sol.kkt_residual
+    assert sol.dual_infeasibility <= 1e-8 and sol.complementarity <= 1e-8
+    assert g.v_mean[0] == pytest.approx(-0.1, rel=1e-9)  # the speed constraint (IPOPT constr_viol_tol 1e-12)
+    rules = TaskRules()
+    c = rules.clearance_for(posture.body)
+    for samples in (400, 2048, 4001):  # 4001: instants the solver never used
+        a = admissibility(posture, g.joint_phasors, rules, samples)
+        assert a.admissible, (samples, a)
+    # the optimum sits on the clearance rule: the margin the rows carry is small
+    assert g.min_clearance == pytest.approx(c, rel=1e-3)
+    assert sol.rule_margin < 1e-3
+    assert sol.converged
+
+
+def test_k1_agrees_with_slsqp(k1):
+    """SLSQP's K = 1 optimum (0.6512 mW at omega 25.03): published to 4 digits, so 1e-4 relative; IPOPT's
+    rows carry a margin s <= 1e-3 on the clearance, which moves the cost by less than that (measured
+    1e-5 between s = 1e-9 and s = 1.6e-4)."""
+    assert k1.mean_cost == pytest.approx(SLSQP_K1_COST, rel=1.5e-4)
+    assert k1.omega == pytest.approx(SLSQP_K1_OMEGA, rel=2e-3)
+    assert k1.gait.peak_joint_angle < TaskRules().joint_limit
+
+
+def test_k2_no_worse_than_k1(k1, k2):
+    """The K = 2 search contains K = 1's optimum and starts there: issue 17's 0.566 mW at omega 24.3."""
+    assert k2.mean_cost <= k1.mean_cost * (1 + 1e-9)
+    assert k2.mean_cost == pytest.approx(0.566e-3, rel=5e-3)
+
+
+def test_speed_multiplier_matches_finite_difference(posture, k1):
+    """dC*/dv_target from the multiplier against a re-solve at -0.101 m/s (continuation from the optimum):
+    the difference quotient carries O(dv) curvature, ~1 % at dv = 1 %."""
+    v2 = -0.101
+    p2 = make_posture("u", BodyParams(), v2)
+    s2 = solve_gait_ipopt(p2, "power", target_speed=v2, initial=[("K=1 optimum", k1.gait.joint_phasors,
+                                                                  k1.omega * v2 / -0.1)])
+    fd = (s2.mean_cost - k1.mean_cost) / (v2 - (-0.1))
+    assert k1.speed_multiplier < 0  # faster in -x costs more
+    assert k1.speed_multiplier == pytest.approx(fd, rel=2e-2)
+
+
+def test_independent_simulation_of_the_k2_optimum(posture, k2):
+    """The full chain integrated by the env's RK4 (swimenv.model.simulate) with its joints forced onto the
+    optimum's phi(t) by computed torque; heading and velocity free. Over the fifth period, its mean v_x
+    and its mean input power theta_dot^T B_a u must be the optimiser's."""
+    g = k2.gait
+    from swimenv.model import Chain
+
+    ch = Chain(posture.body)
+    ph, w = g.joint_phasors, g.omega
+    k = np.arange(1, g.harmonics + 1)
+    Bt = ch.B.T
+
+    def shape(t):
+        e = np.exp(1j * w * t * k)
+        return (g.phi_eta + np.real(e @ ph), np.real((1j * k * w * e) @ ph), np.real((-(k * w) ** 2 * e) @ ph))
+
+    def torque(t, y):
+        n = ch.n
+        th, dth, v = y[:, :n], y[:, n:2 * n], y[:, 2 * n + 2:]
+        f, df, ddf = shape(t)
+        a = ddf + 4e4 * (f - th @ Bt.T) + 400.0 * (df - dth @ Bt.T)
+        rhs, _ = ch.applied_torque(th, dth, v)
+        Jt = ch.mass_matrix(th)
+        G = Bt @ np.linalg.solve(Jt[0], ch.B_act)
+        b0 = Bt @ np.linalg.solve(Jt[0], rhs[0])
+        return np.linalg.solve(G, a[0] - b0)[None]
+
+    th0, dth0 = g.theta(0.0)[0], g.dtheta(0.0)[0]
+    y0 = np.concatenate([th0, dth0, [0.0, 0.0], g.velocity(0.0)[0]])[None]
+    T = g.period
+    periods, steps = 5, 800
+    traj = simulate(ch, y0, periods * T, dt=T / steps, torque=torque)
+    n = ch.n
+    last = traj.t >= (periods - 1) * T - 1e-12
+    yl = traj.y[last, 0]
+    vx = yl[:-1, 2 * n + 2].mean()  # equispaced samples over one period (the end point dropped)
+    u = np.concatenate([torque(t, yl[i:i + 1]) for i, t in enumerate(traj.t[last][:-1])])
+    power = np.mean(np.sum((yl[:-1, n:2 * n] @ ch.B_act) * u, axis=1))
+    # RK4 at 800 steps a period, tracking error ~1e-6 rad: 1e-3 of the speed and of the power
+    assert vx == pytest.approx(g.v_mean[0], rel=1e-3)
+    assert power == pytest.approx(g.mean_cost, rel=1e-3)
+    # and the simulated body keeps the rules (env's geometry) over that period
+    assert min_clearance(ch, yl[:, :n]).min() >= TaskRules().clearance_for(posture.body) * (1 - 1e-3)
+
+
+def test_bad_input(posture):
+    with pytest.raises(ValueError, match="harmonics"):
+        solve_gait_ipopt(posture, "power", harmonics=0)
+    with pytest.raises(ValueError, match="amplitude_bound"):
+        solve_gait_ipopt(posture, "power", amplitude_bound=-1.0)
+    with pytest.raises(ValueError, match="unknown starts"):
+        solve_gait_ipopt(posture, "power", starts=("sideways",))
+    with pytest.raises(GaitError):
+        solve_gait_ipopt(make_posture("u", BodyParams(actuated="odd"), -0.1), "power")
+    with pytest.raises(ValueError, match="amplitude_bound"):
+        TaskRules(amplitude_bound=0.0)
+    assert TaskRules(amplitude_bound=10).amplitude_bound == 10.0 and TaskRules().amplitude_bound is None
