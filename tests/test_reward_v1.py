@@ -89,6 +89,43 @@ def speed_multiplier(cell: dict, target: float = TARGET) -> float:
     return abs(target) * dcdv / cell["c_ref"]
 
 
+def kkt_speed_multiplier(cell_name: str) -> tuple[float, float]:
+    """(mu, KKT residual): the speed constraint's Lagrange multiplier at the fixture's optimum on target,
+    from the optimiser's own KKT system (the least-squares multipliers of ``_Programme.kkt``: grad f =
+    A^T lambda over the equality and the active shape constraints), in the reward's units: with
+    f = C / c_scale and g_0 = (v_x - t) / |t|, dC*/dt = c_scale lambda_0 / |t|, so
+    mu = |v*| dC*/d|v| / c_ref = -c_scale lambda_0 / c_ref. A second method beside the finite difference."""
+    from scipy.optimize import lsq_linear
+
+    from swimenv.envs.config import SwimmerConfig
+    from swimenv.envs.model_cache import build_model
+    from swimenv.gait.nonlinear import _Programme
+    from swimenv.gait.periodic import PeriodicProblem
+    from swimenv.gait.solver import _as_bilinear, solve_gait
+    from swimenv.model.chain import Chain
+
+    body, cost, dyn = cell_name.split("/")
+    cell = _fixture()["cells"][cell_name]
+    cfg = SwimmerConfig(posture=dict(BODIES)[body], cost=cost, dynamics=dyn, target_speed=TARGET)
+    m = build_model(cfg)
+    g = next(x for x in cell["gaits"] if x["factor"] == 1.0)
+    ph = (np.array(g["phasor_re"]) + 1j * np.array(g["phasor_im"]))[None]
+    bm = _as_bilinear(m.posture)
+    prob = PeriodicProblem(Chain(m.posture.body), m.posture.eta, cost, harmonics=1, points=25, dynamics=dyn,
+                           bilinear=bm)
+    c_scale = abs(solve_gait(bm, cost, amplitude_bound=10.0).mean_cost)  # the optimiser's scaling
+    prog = _Programme(prob, TARGET, cfg.rules, None, False, 128, omega_scale=g["omega"], cost_scale=c_scale)
+    z = prog.z_of(prob.join(ph, g["omega"]))
+    prog.drop_identities(z)
+    gf, E, gi, Gi = prog.df(z), prog.deq(z), prog.ineq(z), prog.dineq(z)
+    act = gi <= 1e-4
+    A = np.vstack([E, Gi[act]]).T
+    lb = np.concatenate([np.full(E.shape[0], -np.inf), np.zeros(int(act.sum()))])
+    res = lsq_linear(A, gf, bounds=(lb, np.full(lb.shape, np.inf)), lsq_solver="exact")
+    resid = float(np.linalg.norm(gf - A @ res.x) / np.linalg.norm(gf))
+    return float(-c_scale * res.x[0] / cell["c_ref"]), resid
+
+
 def steady_reward(gait: dict, c_ref: float, *, penalty: str, w_speed: float, tau: float, target: float = TARGET,
                   dt: float = 1e-3, seconds: float = 12.0) -> float:
     """The mean per-step reward of the env's reward on the optimiser's periodic orbit of ``gait``, at
@@ -168,6 +205,16 @@ def test_the_exact_weight_exceeds_the_speed_multiplier(cell):
     assert w * (T - W) / T >= 2 * mu
     g1 = next(g for g in c["gaits"] if g["factor"] == 1.0)
     assert w > g1["mean_cost"] / c["c_ref"]
+
+
+@pytest.mark.parametrize("cell", CELLS)
+def test_the_kkt_multiplier_agrees_with_the_finite_difference(cell):
+    """Second method: the multiplier of the optimiser's KKT system at the optimum on target agrees with the
+    central difference of C* (measured: to 0.1% on power and bending rate, 1.8% and 0.8% on torque rate,
+    whose KKT residuals are the largest, 1.3e-2 on the Jellyfish)."""
+    mu_kkt, resid = kkt_speed_multiplier(cell)
+    assert resid < 0.02
+    assert mu_kkt == pytest.approx(speed_multiplier(DATA["cells"][cell]), rel=0.03)
 
 
 @pytest.mark.parametrize("cell", CELLS)
@@ -261,8 +308,8 @@ def report() -> None:
     from swimenv.envs.oscillator import oscillator_action_of_gait
 
     data = _fixture()
-    print("| cell | C*(v*)/c_ref | mu (0.95/1.05) | mu (0.9/1.1) | v1 steady reward at 0.9, 0.95, 1, 1.05, 1.1 | "
-          "v0 (quadratic 50, 6-period average) | quadratic maximiser |\n|---|---|---|---|---|---|---|")
+    print("| cell | C*(v*)/c_ref | mu (0.95/1.05) | mu (0.9/1.1) | mu (KKT) | v1 steady reward at 0.9, 0.95, 1, 1.05, 1.1 | "
+          "v0 (quadratic 50, 6-period average) | quadratic maximiser |\n|---|---|---|---|---|---|---|---|")
     for name in yardstick_cells(data):
         cell = data["cells"][name]
         g = {x["factor"]: x for x in cell["gaits"]}
@@ -272,6 +319,7 @@ def report() -> None:
         q = [steady_reward(x, cell["c_ref"], penalty="quadratic", w_speed=50.0, tau=12 * np.pi / cell["gait_omega"])
              for x in cell["gaits"]]
         print(f"| {name} | {g[1.0]['mean_cost'] / cell['c_ref']:.3f} | {mu:.2f} | {mu2:.2f} | "
+              f"{kkt_speed_multiplier(name)[0]:.2f} | "
               f"{', '.join('%.3f' % r for r in ex)} | {', '.join('%.3f' % r for r in q)} | {1 - mu / 100:.3f} v* |")
     print("\n| env, gaits | mean reward per decision at 0.9, 0.95, 1, 1.05, 1.1 | speed after the warm-up (mm/s) |"
           "\n|---|---|---|")
