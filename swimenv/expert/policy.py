@@ -35,10 +35,12 @@ for the bilinear one), so that the body swims at the target speed (the paper's g
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
 
+from swimenv.gait.lemma import GaitError
 from swimenv.expert.reference import GaitReference, SpeedUnreachableError, feedforward_torque, speed_matched_scale
 
 __all__ = ["ExpertPolicy", "GaitReference", "OptimalGaitReference", "SpeedUnreachableError", "DEFAULT_KP",
@@ -73,16 +75,21 @@ def _turning_direction(gait, core) -> np.ndarray | None:
     return (d[:Kl] + 1j * d[Kl:]).reshape(gait.harmonics, prob.l)
 
 
-def optimal_gait_of(core, margin: float = 0.0, **kwargs):
+def optimal_gait_of(core, margin: float = 0.0, solver: str = "slsqp", **kwargs):
     """The least-cost periodic gait of an env core's dynamics, cost, target speed and rules (cached).
 
     :param core: a :class:`~swimenv.envs.core.SwimmerCore`.
     :param margin: tighten the rules by this much: joint limit - margin (rad), clearance x (1 + margin).
-    :param kwargs: passed to :func:`~swimenv.gait.nonlinear.solve_nonlinear_gait` (e.g. ``harmonics``).
+    :param solver: ``"slsqp"`` (:func:`~swimenv.gait.nonlinear.solve_nonlinear_gait`) or ``"ipopt"``
+        (:func:`~swimenv.gait.ipopt_solver.solve_gait_ipopt`, which reaches its KKT point for K > 1 too; its
+        ``initial`` gaits, e.g. the committed optimum of ``experiments/results/convergence_in_k.json``,
+        make the solve with the margin a short one).
+    :param kwargs: passed to the solver (e.g. ``harmonics``, ``initial``).
     """
-    from swimenv.gait.nonlinear import solve_nonlinear_gait
     from swimenv.model.contact import TaskRules
 
+    if solver not in ("slsqp", "ipopt"):
+        raise ValueError(f"solver must be 'slsqp' or 'ipopt', got {solver!r}")
     cfg = core.cfg
     rules = getattr(cfg, "rules", None)
     if rules is None:
@@ -92,11 +99,29 @@ def optimal_gait_of(core, margin: float = 0.0, **kwargs):
         # the optimum sits on the clearance rule; tracking it with a PD leaves errors of ~1e-3 rad, so
         # the expert's gait keeps a small margin or the env's self-contact rule would end its episode
         body = core.model.posture.body
-        rules = TaskRules(joint_limit=rules.joint_limit - margin,
-                          contact_clearance=rules.clearance_for(body) * (1.0 + margin))
+        rules = dataclasses.replace(rules, joint_limit=rules.joint_limit - margin,
+                                    contact_clearance=rules.clearance_for(body) * (1.0 + margin))
+    if solver == "ipopt":
+        key = (id(core.model.posture), cfg.cost, cfg.target_speed, cfg.dynamics, rules,
+               repr(sorted((k, repr(v)) for k, v in kwargs.items())))
+        if key not in _IPOPT_CACHE:
+            from swimenv.gait.ipopt_solver import solve_gait_ipopt
+
+            sol = solve_gait_ipopt(core.model.posture, cfg.cost, target_speed=cfg.target_speed,
+                                   dynamics=cfg.dynamics, rules=rules, **kwargs)
+            if not sol.converged:
+                raise GaitError(f"the IPOPT solve of the expert's gait did not converge (KKT {sol.kkt_residual:.1e}, "
+                                f"admissible {sol.admissible_2048.admissible}, status {sol.status})")
+            _IPOPT_CACHE[key] = sol.gait
+        return _IPOPT_CACHE[key]
+    from swimenv.gait.nonlinear import solve_nonlinear_gait
+
     kw = {"starts": EXPERT_OPTIMAL_STARTS, **kwargs}
     return solve_nonlinear_gait(core.model.posture, cfg.cost, target_speed=cfg.target_speed, dynamics=cfg.dynamics,
                                 rules=rules, **kw)
+
+
+_IPOPT_CACHE: dict = {}
 
 
 class OptimalGaitReference:

@@ -460,14 +460,17 @@ def load_sb3_model(model_path: Path, algo: str = DEFAULT_ALGO, device: str = "cp
 
 def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: int = 8, seed: int = 0,
                          env_overrides: dict | None = None, transient: float = TRANSIENT_SECONDS,
-                         deterministic: bool = True, return_traces: bool = False) -> dict:
-    """Evaluate ``expert``, ``expert-matched``, ``expert-optimal``, a trained model PATH (model .zip
-    or run folder) or a black-box gait search's folder (its best constant gait action, see
+                         deterministic: bool = True, return_traces: bool = False,
+                         optimal_kwargs: dict | None = None) -> dict:
+    """Evaluate ``expert``, ``expert-matched``, ``expert-optimal``, ``expert-optimal-K``, a trained model
+    PATH (model .zip or run folder) or a black-box gait search's folder (its best constant gait action, see
     :class:`ConstantGaitPolicy`); returns the summary dict.
 
     :param env_id: the env id (default: the run's, for a PATH policy).
     :param env_overrides: env kwargs that override the run's (``cost``, ``dynamics`` ...).
     :param return_traces: also return the per-episode traces under ``"traces"`` (not JSON-able).
+    :param optimal_kwargs: ``expert-optimal-K`` only (required there): the arguments of
+        :func:`swimenv.expert.optimal_gait_of` that name its gait, e.g. ``{"harmonics": 3, "solver": "ipopt"}``.
     """
     import os as _os
 
@@ -477,7 +480,9 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
     if not (np.isfinite(transient) and transient >= 0):
         raise ValueError(f"transient must be >= 0 s, got {transient}")
     overrides = dict(env_overrides or {})
-    if policy in ("expert", "expert-matched", "expert-optimal"):
+    if (policy == "expert-optimal-K") != (optimal_kwargs is not None):
+        raise ValueError("optimal_kwargs (the gait's harmonics and solver) go with policy 'expert-optimal-K' only")
+    if policy in ("expert", "expert-matched", "expert-optimal", "expert-optimal-K"):
         if env_id is None:
             raise ValueError("--env is required for the expert")
         from swimenv.expert import ExpertPolicy
@@ -486,8 +491,11 @@ def evaluate_policy_spec(policy: str, env_id: str | None = None, *, episodes: in
         venv = make_venv(env_id, episodes, seed, env_kwargs)
         # the speed-matched expert falls back to the fastest amplitude when the target is out of
         # reach (the U posture's power gait peaks near -87 mm/s); the summary says so
-        agent = (ExpertPolicy.from_env(venv, gait="optimal") if policy == "expert-optimal"  # the env's own optimum
-                 else ExpertPolicy.from_env(venv, matched=(policy == "expert-matched"), best_effort=True))
+        if policy == "expert-optimal-K":  # a K-harmonic optimum of the env's own dynamics and rules
+            agent = ExpertPolicy.from_env(venv, gait="optimal", optimal_kwargs=dict(optimal_kwargs))
+        else:
+            agent = (ExpertPolicy.from_env(venv, gait="optimal") if policy == "expert-optimal"  # the env's own optimum
+                     else ExpertPolicy.from_env(venv, matched=(policy == "expert-matched"), best_effort=True))
         raw_fn = None
         mode = env_kwargs.get("action_mode", "torque")
     elif (search := gait_search_result(Path(policy))) is not None:

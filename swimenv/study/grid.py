@@ -31,7 +31,12 @@ JELLY, LEECH = "swimenv/Jellyfish-v0", "swimenv/Leech-v0"
 AGENTS = ("torque", "servo", "residual")  # the PPO agents of every stage (the stage-2 agent is one of them)
 # the reference rows of every cell: the paper's gait tracked, amplitude-matched, and the least-cost
 # periodic gait of the cell's dynamics under the env's rules (issue 10)
-EXPERTS = ("expert", "expert-matched", "expert-optimal")
+EXPERTS = ("expert", "expert-matched", "expert-optimal", "expert-optimal-K")
+"""the reference rows of every cell: the paper's gait tracked, amplitude-matched, the least-cost one-harmonic
+gait of the cell's dynamics under the env's rules (the paper's class), and the best-K one (the yardstick:
+the K of :func:`best_k_gait`, from ``experiments/results/convergence_in_k.json``)"""
+CONVERGENCE = EXPERIMENTS / "results" / "convergence_in_k.json"
+KKT_MAX = 1e-6  # a best-K optimum is used only when the solver certified it (issue 17)
 
 
 @dataclass(frozen=True)
@@ -300,9 +305,33 @@ def cell_done(cfg: Config, cell: Cell, seed: int) -> bool:
     return trained(cfg, cell, seed) and evaluation_current(cell.dir(Path(cfg.runs), seed) / "evaluation.json")
 
 
+def best_k_gait(env_id: str, cost: str, dynamics: str, path: Path = CONVERGENCE) -> dict | None:
+    """The least-cost certified optimum of a cell over K (``experiments/convergence_in_k.py``'s rows with a
+    KKT residual <= 1e-6, admissible on 400 instants a period): ``{"harmonics": K, "mean_cost", "omega",
+    "initial": [("best-K", phasors (K, l) complex, omega)]}``, or None when the cell has no such row."""
+    raw = _load(Path(path)) or {}
+    env = env_id.split("/")[-1].split("-v")[0]
+    for name, cell in (raw.get("cells") or {}).items():
+        parts = name.split("/")
+        if parts[0] != env or parts[1] != cost or (parts[2] if len(parts) > 2 else "nonlinear") != dynamics:
+            continue
+        rows = [r for r in cell.get("rows", []) if r.get("kkt_residual") is not None and r["kkt_residual"] <= KKT_MAX
+                and r.get("admissible_400") and r.get("joint_phasors")]
+        if not rows:
+            return None
+        r = min(rows, key=lambda r: r["cost"])
+        ph = np.asarray(r["joint_phasors"], dtype=float)
+        return {"harmonics": int(r["K"]), "mean_cost": float(r["cost"]), "omega": float(r["omega"]),
+                "initial": [("best-K", ph[..., 0] + 1j * ph[..., 1], float(r["omega"]))]}
+    return None
+
+
 def expert_done(cfg: Config, group) -> bool:
     d = Cell(*group, "expert").dir(Path(cfg.runs)).parent
-    return all(evaluation_current(d / f"{p}.json") for p in EXPERTS)
+    if not all(evaluation_current(d / f"{p}.json") for p in EXPERTS):
+        return False
+    best, ev = best_k_gait(*group), _load(d / "expert-optimal-K.json") or {}
+    return "unavailable" in ev if best is None else ev.get("harmonics") == best["harmonics"]
 
 
 def evaluate_job(cfg: Config, cell: Cell, seed: int) -> dict:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swimenv.study.grid import EXPERTS, PROGRESS, _label, _rel, evaluation_current
+from swimenv.study.grid import EXPERTS, PROGRESS, _label, _load, _rel, best_k_gait, evaluation_current
 
 def bc_env_kwargs(job: dict) -> dict:
     """The env kwargs a behaviour-cloned agent records and trains with: a phase clock at the optimal
@@ -58,12 +58,25 @@ def _trace_summary(tr: dict, dt: float, period: float, points: int = 400) -> dic
     return {"t": [float(t[i]) for i in idx], "vbar_x": [float(vbar[i]) for i in idx]}
 
 
-def evaluate_to(path: Path, policy: str, env_id: str, env_overrides: dict, episodes: int) -> dict:
+def evaluate_to(path: Path, policy: str, env_id: str, env_overrides: dict, episodes: int,
+                best_k: dict | None = None) -> dict:
+    """Evaluate ``policy`` (an expert name or a run folder) and write the summary with a speed trace to ``path``.
+
+    :param best_k: ``expert-optimal-K`` only: :func:`swimenv.study.grid.best_k_gait` of the cell (its K and
+        the certified optimum, the start of the expert's own solve with its tracking margin).
+    """
     from swimenv.rl.evaluate import evaluate_policy_spec, write_json_atomic
 
+    kw = {}
+    if policy == "expert-optimal-K":
+        kw["optimal_kwargs"] = {"solver": "ipopt", "harmonics": best_k["harmonics"], "initial": best_k["initial"],
+                                "perturbed_starts": 0}
     res = evaluate_policy_spec(policy, env_id, episodes=episodes, seed=1000, env_overrides=env_overrides,
-                               return_traces=True)
+                               return_traces=True, **kw)
     traces = res.pop("traces")
+    if best_k is not None:
+        res["harmonics"] = best_k["harmonics"]
+        res["optimum_mean_cost"] = best_k["mean_cost"]  # the optimiser's cost of the gait without the margin
     res["policy"] = _rel(policy) if policy not in EXPERTS else policy
     period = 2 * math.pi / res["expert_reference"]["gait_omega"]
     res["speed_trace"] = _trace_summary(traces[0], res["control_dt"], period)
@@ -82,13 +95,18 @@ def run_job(job: dict) -> None:
 
         d = Path(job["dir"])
         failed = False
+        best_k = best_k_gait(job["env_id"], job["cost"], job["dynamics"])
         for pol in EXPERTS:
             p = d / f"{pol}.json"
-            if not evaluation_current(p):
+            stale_k = pol == "expert-optimal-K" and best_k is not None and (_load(p) or {}).get("harmonics") != best_k["harmonics"]
+            if not evaluation_current(p) or stale_k:
                 t0 = time.perf_counter()
                 try:
+                    if pol == "expert-optimal-K" and best_k is None:
+                        raise GaitError("no certified best-K optimum of this cell in experiments/results/"
+                                        "convergence_in_k.json (experiments/convergence_in_k.py)")
                     evaluate_to(p, pol, job["env_id"], {"cost": job["cost"], "dynamics": job["dynamics"]},
-                                job["episodes"])
+                                job["episodes"], best_k=best_k if pol == "expert-optimal-K" else None)
                 except GaitError as exc:  # no optimum under the env's rules (e.g. bilinear): recorded, not retried
                     from swimenv.envs.core import SwimmerConfig
                     from swimenv.rl.evaluate import write_json_atomic

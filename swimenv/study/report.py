@@ -65,6 +65,9 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
                          "speed_ratio_matched": _ratio(ev, experts["expert-matched"], "v_x"),
                          "cost_ratio_optimal": _ratio(ev, experts["expert-optimal"], "mean_cost"),
                          "speed_ratio_optimal": _ratio(ev, experts["expert-optimal"], "v_x"),
+                         "cost_ratio_optimal_K": _ratio(ev, experts["expert-optimal-K"], "mean_cost"),
+                         "speed_ratio_optimal_K": _ratio(ev, experts["expert-optimal-K"], "v_x"),
+                         "harmonics": ev.get("harmonics", 1 if p == "expert-optimal" else None),
                          "freq_ratio": _ratio(ev, experts["expert"], "gait_frequency"),
                          "profile_similarity": profile_similarity(ev, experts["expert"]),
                          "profile_similarity_optimal": profile_similarity(ev, experts["expert-optimal"]), "_evals": [ev]})
@@ -108,7 +111,7 @@ def collect(cfg: Config, cells: list[Cell]) -> list[dict]:
             for k in ("phase_lag_per_joint", "symmetry"):
                 row[k] = _ms([s[k] for s in shapes])[0]
             for name, ref in (("", experts["expert"]), ("_matched", experts["expert-matched"]),
-                              ("_optimal", experts["expert-optimal"])):
+                              ("_optimal", experts["expert-optimal"]), ("_optimal_K", experts["expert-optimal-K"])):
                 row[f"cost_ratio{name}"] = _ms([_ratio(e, ref, "mean_cost") for e in evs])[0]
                 row[f"speed_ratio{name}"] = _ms([_ratio(e, ref, "v_x") for e in evs])[0]
             runs_info = [_load(c.dir(runs, s) / "run.json") or {} for s in seeds_of(cfg, c)]
@@ -153,6 +156,7 @@ CSV_COLS = ("env", "cost", "dynamics", "agent", "seeds", "timesteps", "budget", 
             "success_rate", "gait_frequency", "positive_power", "net_power", "diverged_rate", "self_contact_rate",
             "cost_ratio",
             "speed_ratio", "cost_ratio_matched", "speed_ratio_matched", "cost_ratio_optimal", "speed_ratio_optimal",
+            "cost_ratio_optimal_K", "speed_ratio_optimal_K", "harmonics",
             "freq_ratio", "profile_similarity", "profile_similarity_optimal",
             "phase_lag_per_joint", "symmetry", "train_rk4_step", "eval_rk4_step")
 
@@ -203,9 +207,10 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
              f"{cfg.stage2_timesteps or cfg.timesteps:,} for the other cells (`budget` gives what each got); "
              f"{cfg.eval_episodes} evaluation "
              "episodes per policy; metrics after a 0.5 s start-up transient. Ratios are agent / expert (the "
-             "paper's gait, tracked), agent / speed-matched expert and agent / expert-optimal (the least-cost periodic "
-             "gait of that dynamics under the env's rules, tracked; `swimenv.gait.nonlinear`, '–' where the "
-             "optimiser finds none); sd over seeds for the agents, over episodes for "
+             "paper's gait, tracked), agent / speed-matched expert, agent / expert-optimal (the least-cost one-harmonic "
+             "periodic gait of that dynamics under the env's rules, tracked; `swimenv.gait.nonlinear`, '–' where the "
+             "optimiser finds none) and agent / expert-optimal-K (`cost/opt-K`: the least-cost gait over K harmonics, "
+             "the yardstick; its K in the CSV's `harmonics`); sd over seeds for the agents, over episodes for "
              "the experts. `±5%` = seeds (experts: the policy) within 5% of the target speed; a cost/optimal "
              "marked ‡ is of a row whose seeds mostly miss it (not a cost at the target speed); `≤1.1× opt` = "
              "seeds at the target speed within 10% of the expert-optimal's cost. `budget` = env steps (strokes "
@@ -215,9 +220,9 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
              "`lag` = phase lag per joint (rad, a travelling wave has a steady lag); `sym` = mirror symmetry "
              "of the amplitude profile (1 = symmetric).", "",
              "| env | cost | dynamics | agent | budget | min | mean cost | v_x (mm/s) | ±5% | success | diverged | contact | "
-             "CoT | cost/expert | v/expert | cost/matched | v/matched | cost/optimal | v/optimal | ≤1.1× opt | ω (rad/s) | "
-             "sim | sim opt | lag | sym | P+ (mW) |",
-             "|" + "---|" * 26]
+             "CoT | cost/expert | v/expert | cost/matched | v/matched | cost/optimal | v/optimal | cost/opt-K | ≤1.1× opt | "
+             "ω (rad/s) | sim | sim opt | lag | sym | P+ (mW) |",
+             "|" + "---|" * 27]
     for r in clean:
         u, s = unit.get(r["cost"], ("", 1.0))
         mc = f"{_fmt(r['mean_cost'] and r['mean_cost'] * s)} ± {_fmt(r['mean_cost_sd'] and r['mean_cost_sd'] * s, '.2g')} {u}"
@@ -231,6 +236,7 @@ def write_tables(cfg: Config, rows: list[dict]) -> None:
             f"{_fmt(r['cost_ratio_matched'], '.2f')} | {_fmt(r['speed_ratio_matched'], '.2f')} | "
             f"{_fmt(r.get('cost_ratio_optimal'), '.2f')}{'' if r['at_target'] >= 0.5 else '‡'} | "
             f"{_fmt(r.get('speed_ratio_optimal'), '.2f')} | "
+            f"{_fmt(r.get('cost_ratio_optimal_K'), '.2f')} | "
             f"{_reach_text(r)} | "
             f"{_fmt(r['gait_frequency'], '.1f')} | {_fmt(r['profile_similarity'], '.2f')} | "
             f"{_fmt(r.get('profile_similarity_optimal'), '.2f')} | "
@@ -255,7 +261,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
 
     out, runs = Path(cfg.out), Path(cfg.runs)
     groups = expert_groups(cells)
-    colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3",
+    colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3", "expert-optimal-K": "C7",
               "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "gait-cmaes-paper": "teal", "gait-cmaes-refined": "navy", "torque-td3-pink": "C6", "torque-bc": "C8"}
     # learning curves: eval v_x, mean cost (display units) and episode reward vs env steps
     unit = {"power": (1e3, "mW"), "bending_rate": (1.0, "rad²/s²"), "torque_rate": (1e12, "(µN·m)²/s²")}
@@ -280,7 +286,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
                         ax.plot([float(r["timesteps"]) for r in rr], [scale * float(r[key]) for r in rr], "o-",
                                 ms=2, color=colors.get(c.agent, "C7"), alpha=0.8,
                                 label=(c.spec.label if c.spec else c.agent) if s == seeds_of(cfg, c)[0] else None)
-            for p, ls in (("expert", "--"), ("expert-matched", ":"), ("expert-optimal", "-.")):
+            for p, ls in (("expert", "--"), ("expert-matched", ":"), ("expert-optimal", "-."), ("expert-optimal-K", (0, (1, 1)))):
                 ev = _load(ed / f"{p}.json")
                 k = "episode_reward" if key == "mean_reward" else key
                 if ev and ev.get(k) is not None:
