@@ -82,6 +82,23 @@ def test_zero_action_is_a_travelling_wave():
     assert w[0] == pytest.approx(np.sqrt(500.0))
 
 
+@pytest.mark.parametrize("env_id,lo,hi", [("swimenv/Leech-v0", 0.045, 0.065), ("swimenv/Jellyfish-v0", -0.004, 0.004)])
+def test_zero_action_swims_without_ending(env_id, lo, hi):
+    """a = 0 held for 4 s ends no episode; along the target the Leech swims at 56 mm/s, the Jellyfish at
+    -1 mm/s (means over 2-4 s, measured; the docstring's numbers)."""
+    env = gym.make(env_id, action_mode="oscillator", episode_seconds=4.0)
+    env.reset(seed=0)
+    d = {}
+    while True:
+        _, _, term, trunc, info = env.step(np.zeros(35, dtype=np.float32))
+        d[round(info["time"], 3)] = info["distance"]
+        if term or trunc:
+            break
+    assert not term
+    v = (d[4.0] - d[2.0]) / 2.0
+    assert lo < v < hi, v
+
+
 def test_spaces_observation_and_continuous_phase():
     """The observation ends with sin psi, cos psi, A, delta, omega; psi is the integral of the commanded
     frequencies (no jump when omega changes), and the decision lasts control_dt."""

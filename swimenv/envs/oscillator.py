@@ -24,8 +24,8 @@ the action with A_j = |phi_hat_j|, delta_j = arg(phi_hat_j) + pi / 2 (:func:`osc
 **What a = 0 commands**: a travelling wave of one body length, head to tail (delta_j = -2 pi j / l),
 of 0.1 rad on every joint at omega = sqrt(w_min w_max) = 22.4 rad/s. Held, it swims the Leech at
 -56 mm/s (the target's way) for ~1x c_ref and the Jellyfish at +1 mm/s for 0.17 c_ref, without
-self-contact (the same wave at 0.2 rad: -107 and -7 mm/s; all joints in phase at 0.2 rad end by
-self-contact within 0.4 s). So a = 0 is off the zero-stroke saddle. No stroke (A = 0), where the
+self-contact (means over 2-4 s; the same wave at 0.2 rad: -107 and -7 mm/s; all joints in phase at
+0.2 rad end by self-contact within 0.9 s). So a = 0 is off the zero-stroke saddle. No stroke (A = 0), where the
 expected return's gradient in the policy mean vanishes (the mean speed is quadratic in the stroke),
 is not in the action space; its nearest point is a = -1 on every amplitude (A_0^2 / A_max = 3.5 mrad).
 
