@@ -158,6 +158,8 @@ CASES = [
     ("tune-storage-scheme", [*TUNE, "--storage", "bogus://x"], 2, ["bogus", "unknown database scheme"], []),
     ("tune-storage-path", [*TUNE, "--storage", "{tmp}/t.db"], 2, ["storage", "SQLAlchemy URL"], []),
     ("tune-storage-folder", [*TUNE, "--storage", "sqlite:///{tmp}/none/t.db"], 2, ["does not exist"], []),
+    ("tune-storage-damaged", [*TUNE, "--storage", "sqlite:///{bad_zip}"], 2, ["not a usable Optuna database"],
+     ["internal error"]),
     ("tune-trials-zero", [*TUNE, "--trials", "0"], 2, ["trials", "[1, 1000]"], []),
     ("tune-trials-big", [*TUNE, "--trials", "100000000"], 2, ["trials"], []),
     ("tune-timesteps-big", [*TUNE, "--timesteps", "1000000000000"], 2, ["timesteps"], []),

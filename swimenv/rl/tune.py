@@ -231,6 +231,9 @@ def prepare_study(url: str, study: str, *, attempts: int = 10) -> None:
                 optuna.exceptions.DuplicatedStudyError) as exc:
             last = exc
             time.sleep(0.1 + 0.4 * random.random() * (i + 1))
+        except sqlalchemy.exc.DatabaseError as exc:  # not a race: e.g. "file is not a database"
+            msg = str(exc.orig if getattr(exc, "orig", None) is not None else exc).splitlines()[0]
+            raise ValueError(f"storage {url!r}: not a usable Optuna database ({msg[:200]})") from None
         except ImportError as exc:  # the dialect's driver (psycopg2, pymysql ...) is not installed
             raise ValueError(f"storage {url!r}: its database driver is not installed ({exc})") from None
     msg = str(last).splitlines()[0] if last is not None else ""
