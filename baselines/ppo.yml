@@ -106,6 +106,15 @@ swimenv/Leech-v0:residual:
 swimenv/Leech-v0:gait:
   <<: *gait
 
+# The -v1 envs (the exact speed penalty, 6 s episodes; docs/reward.md): the servo entry, so that
+# `swimenv train --env swimenv/Jellyfish-v1 --mode servo` runs (issue 20 screening, lever h-v1, with
+# benchmarks/rl_screening.py's --env-kwarg control_dt=0.02 --hyper gamma=0.96 gae_lambda=0.8 n_steps=64).
+swimenv/Jellyfish-v1:servo:
+  <<: *servo
+
+swimenv/Leech-v1:servo:
+  <<: *servo
+
 # Rate costs. An entry may be keyed "<id>:<mode>:<cost>" (looked up before "<id>:<mode>"); none is
 # shipped, after this was measured. A rate cost (bending rate sum phi_dot^2, torque rate sum
 # u_dot^2) is a sum of squared time derivatives, so PPO's white exploration noise, resampled every

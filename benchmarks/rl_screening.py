@@ -89,12 +89,14 @@ class Lever:
     :param args: ``swimenv train`` arguments besides env / cost / dynamics / budget / seed / out.
     :param algo: ``ppo`` (via ``swimenv train``) or ``ars`` (sb3-contrib, trained here).
     :param ars: ARS settings (``algo="ars"``).
+    :param env_id: the env id, if not the protocol's (``Config.env_id``).
     """
 
     about: str
     args: tuple[str, ...]
     algo: str = "ppo"
     ars: dict = field(default_factory=dict)
+    env_id: str | None = None
 
 
 # a: the issue's lead. Servo set points every 20 ms (the servo inside at the 0.25 ms RK4 step),
@@ -141,6 +143,13 @@ LEVERS: dict[str, Lever] = {
                          ars=dict(learning_rate=0.02, delta_std=0.01, n_delta=8, n_top=8, alive_bonus_offset=0)),
     "g-crossq": Lever("CrossQ (sb3-contrib, baselines/crossq.yml servo entry) on a's interface, gamma 0.96",
                       (*_A[:4], "--algo", "crossq", "--hyper", "gamma=0.96")),
+    "h-osc": Lever("the policy-driven oscillator (action_mode=oscillator: amplitudes, phase offsets and a frequency "
+                   "every 20 ms, the oscillator's phase in the observation; a = 0 is a stroke) with a's PPO settings",
+                   ("--mode", "servo", "--env-kwarg", "action_mode=oscillator", "--hyper", "gamma=0.96",
+                    "--hyper", "gae_lambda=0.8", "--hyper", "n_steps=64")),
+    "h-v1": Lever("a on swimenv/Jellyfish-v1 (the exact speed penalty w = 3 mu, speed_tau 1 s, a 2 s warm-up, "
+                  "6 s episodes; baselines/ppo.yml entry swimenv/Jellyfish-v1:servo = the servo entry)",
+                  _A, env_id="swimenv/Jellyfish-v1"),
 }
 
 
@@ -161,7 +170,7 @@ def run_dir(cfg: Config, lever: str, seed: int) -> Path:
 def train_command(cfg: Config, lever: str, seed: int, resume: bool = False) -> list[str]:
     """The ``swimenv train`` command of a PPO / off-policy lever."""
     lv = LEVERS[lever]
-    cmd = ["swimenv", "train", "--env", cfg.env_id, "--cost", cfg.cost, "--dynamics", cfg.dynamics, *lv.args,
+    cmd = ["swimenv", "train", "--env", lv.env_id or cfg.env_id, "--cost", cfg.cost, "--dynamics", cfg.dynamics, *lv.args,
            "--timesteps", str(cfg.timesteps), "--seed", str(seed), "--no-progress",
            "--out", _rel(run_dir(cfg, lever, seed))]
     return cmd + (["--resume"] if resume else [])
