@@ -158,6 +158,9 @@ def test_a_model_without_its_record_is_not_taken_for_a_checkpoint(trained, tmp_p
     (["--mode", "torque", "--env-kwarg", "action_mode=servo"], "action_mode='servo' contradicts --mode torque"),
     (["--mode", "servo", "--env-kwarg", "action_mode=torque"], "action_mode='torque' contradicts --mode servo"),
     (["--restart", "--resume"], "give one of them"),
+    (["--timesteps", "100000000000"], "--timesteps must be in [1, 1e+10]"),
+    (["--cost", "torque_rate", "--env-kwarg", "cost=power"], "contradicts --cost torque_rate"),
+    (["--dynamics", "bilinear", "--env-kwarg", "dynamics=nonlinear"], "contradicts --dynamics bilinear"),
 ])
 def test_bad_arguments_write_nothing(tmp_path, capsys, extra, needle):
     out = tmp_path / "run"

@@ -45,7 +45,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="torque: the agent sets joint torques; servo: servo set points; "
                         "residual: a bounded torque correction to the expert's; gait: one stroke's "
                         "joint phasors and frequency per decision (action_mode='gait')")
-    p.add_argument("--timesteps", type=int, default=None, help="env-step budget (default: n_timesteps of the entry)")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="env-step budget, 1..1e10 (default: n_timesteps of the entry)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--out", required=True, help="output directory of the run")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")

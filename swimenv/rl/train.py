@@ -304,6 +304,9 @@ def train(env_id: str, *, mode: str = DEFAULT_MODE, algo: str = DEFAULT_ALGO, co
 
 
 # ---------------------------------------------------------------------------- the steps of train()
+MAX_TIMESTEPS = 10**10  # swimenv train --timesteps: ~2 months at 2k steps/s
+
+
 def check_arguments(env_id: str, *, mode: str, algo: str, cost: str | None, dynamics: str | None,
                     timesteps: int | None, seed: int, n_envs: int | None, config: str | None,
                     env_overrides: dict | None, hyper_overrides: dict | None, eval_freq: int | None,
@@ -332,8 +335,9 @@ def check_arguments(env_id: str, *, mode: str, algo: str, cost: str | None, dyna
     check_mode(mode)
     hp = resolve_hyperparams(env_id, mode, algo=algo, config=config, timesteps=timesteps, n_envs=n_envs,
                              overrides=hyper_overrides, cost=cost)
-    if hp.n_timesteps < 1:
-        raise ValueError(f"--timesteps must be >= 1, got {hp.n_timesteps}")
+    if not 1 <= hp.n_timesteps <= MAX_TIMESTEPS:
+        raise ValueError(f"--timesteps must be in [1, {MAX_TIMESTEPS:.0e}] (about two months at 2k steps/s), "
+                         f"got {hp.n_timesteps}")
     _check_int("n_envs", hp.n_envs, 1)
     check_hyper_ranges(hp)
     implied = mode_env_kwargs(mode)["action_mode"]
@@ -341,6 +345,9 @@ def check_arguments(env_id: str, *, mode: str, algo: str, cost: str | None, dyna
         if env_id.startswith("swimenv/") and "action_mode" in kw and kw["action_mode"] != implied:
             raise ValueError(f"{where} action_mode={kw['action_mode']!r} contradicts --mode {mode} (which acts "
                              f"through action_mode={implied!r}): choose the mode with --mode, not action_mode")
+    for flag, val in (("cost", cost), ("dynamics", dynamics)):
+        if val is not None and env_id.startswith("swimenv/") and (env_overrides or {}).get(flag, val) != val:
+            raise ValueError(f"--env-kwarg {flag}={env_overrides[flag]!r} contradicts --{flag} {val}: give it once")
     env_kwargs = {**hp.env_kwargs, **mode_env_kwargs(mode)}
     if cost is not None:
         env_kwargs["cost"] = cost
