@@ -163,7 +163,8 @@ def single_breakdown(env_id: str, seconds: float) -> dict:
     """Where a single numba env step goes (torque mode, zero actions), microseconds per call: the
     whole ``env.step`` through Gymnasium's wrappers, the unwrapped env's, ``SwimmerCore.step``, its
     kernel call (the RK4 substep), its compiled bookkeeping (self-contact, speed average, distance,
-    heading), the observation and the action validation, timed in alternating bursts."""
+    heading, reward, episode end), the observation and the action validation, timed in alternating
+    bursts."""
     from swimenv.envs.swimmer import validate_actions
 
     env = gym.make(env_id, episode_seconds=1e4)
@@ -174,10 +175,11 @@ def single_breakdown(env_id: str, seconds: float) -> dict:
     a2 = np.zeros((1, core.l))
     alive = np.ones(1, dtype=bool)
     no = np.zeros(1, dtype=bool)
+    cr = np.zeros(1)
     rngs = [un.np_random]
     parts = {"env.step": lambda: env.step(a), "unwrapped step": lambda: un.step(a), "core.step": lambda: core.step(a2),
              "kernel": lambda: core._kernel(core.y, a2, alive, core.prev_u, core.prev_u_valid),
-             "bookkeeping": lambda: core._finish(core.y, core.y, alive, no),
+             "bookkeeping": lambda: core._finish(core.y, core.y, alive, no, cr),
              "observe": lambda: core.observe(rngs),
              "validate": lambda: validate_actions(a, (core.l,))}
     res = interleaved([(f, 1, 1.0) for f in parts.values()], seconds)
@@ -190,8 +192,8 @@ def print_single_breakdown(sg: dict) -> None:
     wrappers = tot - sg["unwrapped step"]
     rest = sg["unwrapped step"] - sg["core.step"] - sg["observe"] - sg["validate"]
     print(f"single env: env.step {tot:.1f} us = kernel {sg['kernel']:.1f} ({sg['kernel'] / tot:.0%}) + compiled "
-          f"bookkeeping {sg['bookkeeping']:.1f} ({sg['bookkeeping'] / tot:.0%}) + the rest of core.step (reward, "
-          f"termination, info arrays) {reward:.1f} ({reward / tot:.0%}) + observe {sg['observe']:.1f} "
+          f"bookkeeping and reward {sg['bookkeeping']:.1f} ({sg['bookkeeping'] / tot:.0%}) + the rest of core.step "
+          f"(state updates, info arrays) {reward:.1f} ({reward / tot:.0%}) + observe {sg['observe']:.1f} "
           f"({sg['observe'] / tot:.0%}) + validation {sg['validate']:.1f} ({sg['validate'] / tot:.0%}) + the env's "
           f"info dict and the rest {rest:.1f} ({rest / tot:.0%}) + Gymnasium's wrappers {wrappers:.1f} "
           f"({wrappers / tot:.0%})")

@@ -136,11 +136,13 @@ def test_clearance_kernel_matches_numpy():
     assert np.abs(d - ref).max() <= 1e-14 * np.abs(ref).max() + 1e-17
 
 
-@pytest.mark.parametrize("clock", [None, 25.0])
-def test_bookkeeping_and_observation_kernels_match_numpy(clock):
+@pytest.mark.parametrize("clock,reward", [(None, {}), (25.0, {"speed_penalty": "exact", "speed_warmup": 0.02,
+                                                                "w_speed": 3.0})])
+def test_bookkeeping_and_observation_kernels_match_numpy(clock, reward):
     """compiled.finish_step / compiled.observe (issue 19's single-env speed-up) against the numpy
-    bookkeeping (SwimmerCore._finish_numpy) and observation, body by body: bodies stepped and not,
-    diverged, in self-contact and not, with observation noise and a phase clock."""
+    bookkeeping (SwimmerCore._finish_numpy, _reward_numpy) and observation, body by body: bodies
+    stepped and not, diverged, in self-contact and not, before and after the speed warm-up, at the
+    episode's last step, a NaN cost; with observation noise and a phase clock; both speed penalties."""
     m, vec, _, _ = _consts("nonlinear")
     rng = np.random.default_rng(11)
     N = 40
@@ -153,7 +155,7 @@ def test_bookkeeping_and_observation_kernels_match_numpy(clock):
     k = int(gaps[np.argmin(np.abs(gaps - d.size / 2))])
     cc = float(0.5 * (d[k] + d[k + 1]))
     kw = dict(c_ref=6.6e-4, gait_omega=40.0, torque_limit=1e-4, contact_clearance=cc, phase_clock=clock,
-              obs_noise=0.1)
+              obs_noise=0.1, episode_seconds=0.04, **reward)
     cores = {b: SwimmerCore(SwimmerConfig(backend=b, **kw), N) for b in ("numpy", "numba")}
     assert cores["numpy"]._finish is None and cores["numba"]._finish is not None
     alive = rng.random(N) < 0.7
@@ -163,10 +165,15 @@ def test_bookkeeping_and_observation_kernels_match_numpy(clock):
         c.vbar_inner = np.array([[-0.1, 0.001]]).repeat(N, 0)
         c.com0 = y0[:, 2 * m.chain.n:2 * m.chain.n + 2] - 0.01
         c.contact = np.zeros(N, dtype=bool)
-        c.y, c.t = y, np.arange(N) * 1e-3
+        c.y = y  # episodes of 40 steps of 1 ms: the last six bodies are at their last step
+        c.steps = np.minimum(np.arange(N, dtype=np.int64) + 6, 40)
+        c.t = c.steps * c.dt
+    cost_rate = 1e-3 * rng.random(N)
+    cost_rate[5] = np.nan
     ref = cores["numpy"]
     contact, v_step, vbar, dist, heading = ref._finish_numpy(y0, y, alive, div_now)
-    got = cores["numba"]._finish(y0, y, alive, div_now)
+    r, term, trunc = ref._reward_numpy(vbar, cost_rate, div_now, contact)
+    got = cores["numba"]._finish(y0, y, alive, div_now, cost_rate)
     np.testing.assert_array_equal(got[0], contact)
     assert contact.any() and not contact.all()  # both outcomes occur
     assert not (got[0] & (~alive | div_now)).any()  # only stepped, non-diverged bodies are checked
@@ -177,6 +184,12 @@ def test_bookkeeping_and_observation_kernels_match_numpy(clock):
     # the heading's mean: a sequential sum there, numpy's pairwise one here; both within
     # (n - 1) eps sum|x_i| / n of the exact mean, < 17 * 1.1e-16 * 3 rad = 5.7e-15 for these shapes
     np.testing.assert_allclose(got[5], heading, rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(got[6], r)
+    np.testing.assert_array_equal(got[7], term)
+    np.testing.assert_array_equal(got[8], trunc)
+    assert term.any() and trunc.any()
+    assert r[5] == (-100.0 * (40 - 11 + 1) if term[5] else -100.0)  # the NaN cost at the floor
+    assert len(np.unique(r[~term])) >= (~term).sum() - 1  # rewards differ body by body (the costs do)
     for c in cores.values():
         c.vbar_last = vbar
     obs = {b: c.observe([np.random.default_rng(i) for i in range(N)]) for b, c in cores.items()}

@@ -307,11 +307,14 @@ class SwimmerCore:
         self._min_clearance = clearance
         # the bookkeeping after the substep loop and the observation, one compiled call each
         sgn = float(self.direction[0])
-        fsc = np.array([self.dt, self.speed_alpha, sgn, self.clearance], dtype=float)
+        fsc = np.array([self.dt, self.speed_alpha, sgn, self.clearance, self.target, cfg.w_cost, cfg.w_speed,
+                        m.c_ref, cfg.reward_floor, self.max_steps, 1.0 if cfg.speed_penalty == "exact" else 0.0,
+                        cfg.speed_warmup], dtype=float)
         finish_kernel, observe_kernel = cm.finish_step, cm.observe
 
-        def finish(y0, y, alive, div_now):
-            return finish_kernel(y0, y, alive, div_now, self.vbar_last, self.vbar_inner, self.com0, vec, fsc)
+        def finish(y0, y, alive, div_now, cost_rate):
+            return finish_kernel(y0, y, alive, div_now, self.vbar_last, self.vbar_inner, self.com0, vec, fsc,
+                                 asc(cost_rate), self.t, self.steps)
 
         phi_eta = np.ascontiguousarray(self.phi_eta, dtype=float)
         scale = np.ascontiguousarray(self.obs_noise_scale, dtype=float)
@@ -421,38 +424,11 @@ class SwimmerCore:
         dist = (com - self.com0) @ self.direction
         return contact_now, v_step, vbar, dist, self.heading()
 
-    def step(self, action: np.ndarray, active: np.ndarray | None = None) -> dict:
-        """Advance all bodies by one control period under actions in [-1, 1] (N, l), float64,
-        already validated and clipped. Bodies with ``active == False`` are not advanced (their
-        results are garbage the caller discards).
-
-        Returns a dict of (N,) arrays: reward, terminated, truncated, and the info quantities.
-        """
+    def _reward_numpy(self, vbar, cost_rate, div_now, contact_now):
+        """The reward of a control period and the episode's end, numpy (compiled twin:
+        ``swimenv.model.compiled.finish_step``, which must change with it; tests/test_backend.py
+        compares them). Returns ``(reward, terminated, truncated)``."""
         cfg = self.cfg
-        dt = self.dt
-        y0 = self.y
-        dead = self.diverged | self.contact
-        alive = ~dead if active is None else (active & ~dead)
-        # the substep loop: RK4 with the servo at every stage, the stage-weighted integrals, the
-        # divergence guard (compiled: swimenv.model.compiled.control_step; numpy: _substeps_numpy)
-        step_fn = self._substeps_numpy if self._kernel is None else self._kernel
-        y, self.prev_u, self.prev_u_valid, div_now, (power, pos_power, cost_rate) = step_fn(
-            y0, action, alive, self.prev_u, self.prev_u_valid)
-        self.y = y
-        self.diverged = self.diverged | div_now
-        self.steps = self.steps + alive
-        self.t = self.steps * dt
-        # self-contact (the task's rule, swimenv.model.contact): non-adjacent link segments closer than
-        # the clearance at the end of the period end the episode like a divergence
-        if self._finish is not None:  # compiled: contact, mean velocity, speed average, distance, heading
-            contact_now, v_step, vbar, inner, dist, heading = self._finish(y0, y, alive, div_now)
-            if self.clearance > 0.0:
-                self.contact = self.contact | contact_now
-            self.vbar_inner = inner
-            self.vbar_last = vbar
-        else:
-            contact_now, v_step, vbar, dist, heading = self._finish_numpy(y0, y, alive, div_now)
-        # reward
         v_target = self.direction * self.target
         err = (vbar - v_target) / self.target
         with np.errstate(over="ignore", invalid="ignore"):
@@ -469,6 +445,40 @@ class SwimmerCore:
         remaining = self.max_steps - self.steps + 1  # includes this step
         r = np.where(terminated, -cfg.reward_floor * remaining, r)
         truncated = (self.steps >= self.max_steps) & ~terminated
+        return r, terminated, truncated
+
+    def step(self, action: np.ndarray, active: np.ndarray | None = None) -> dict:
+        """Advance all bodies by one control period under actions in [-1, 1] (N, l), float64,
+        already validated and clipped. Bodies with ``active == False`` are not advanced (their
+        results are garbage the caller discards).
+
+        Returns a dict of (N,) arrays: reward, terminated, truncated, and the info quantities.
+        """
+        dt = self.dt
+        y0 = self.y
+        dead = self.diverged | self.contact
+        alive = ~dead if active is None else (active & ~dead)
+        # the substep loop: RK4 with the servo at every stage, the stage-weighted integrals, the
+        # divergence guard (compiled: swimenv.model.compiled.control_step; numpy: _substeps_numpy)
+        step_fn = self._substeps_numpy if self._kernel is None else self._kernel
+        y, self.prev_u, self.prev_u_valid, div_now, (power, pos_power, cost_rate) = step_fn(
+            y0, action, alive, self.prev_u, self.prev_u_valid)
+        self.y = y
+        self.diverged = self.diverged | div_now
+        self.steps = self.steps + alive
+        self.t = self.steps * dt
+        # self-contact (the task's rule, swimenv.model.contact): non-adjacent link segments closer than
+        # the clearance at the end of the period end the episode like a divergence
+        if self._finish is not None:  # compiled: contact, mean velocity, speed average, distance, heading, reward
+            contact_now, v_step, vbar, inner, dist, heading, r, terminated, truncated = self._finish(
+                y0, y, alive, div_now, cost_rate)
+            if self.clearance > 0.0:
+                self.contact = self.contact | contact_now
+            self.vbar_inner = inner
+            self.vbar_last = vbar
+        else:
+            contact_now, v_step, vbar, dist, heading = self._finish_numpy(y0, y, alive, div_now)
+            r, terminated, truncated = self._reward_numpy(vbar, cost_rate, div_now, contact_now)
         if not math.isfinite(np.add.reduce(cost_rate)):  # a NaN or inf entry (cheaper than isfinite().all())
             cost_rate = np.where(np.isfinite(cost_rate), cost_rate, np.nan)
         info = {

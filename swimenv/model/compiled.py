@@ -951,10 +951,12 @@ def min_clearance(theta, vec):
 
 
 # ----------------------------------------------------------------------------- the env's bookkeeping
-# What SwimmerCore.step does after the substep loop and SwimmerCore.observe, body by body in one
-# call each (the single env's step paid ~40 numpy calls for them, issue 19). The reward itself stays
-# in SwimmerCore.step (numpy). Same arithmetic as the numpy code, in the same order, except the
+# What SwimmerCore.step does after the substep loop (SwimmerCore._finish_numpy and _reward_numpy)
+# and SwimmerCore.observe, body by body in one call each (the single env's step paid ~60 numpy
+# calls for them, issue 19). Same arithmetic as the numpy code, in the same order, except the
 # heading's mean: a sequential sum here, numpy's pairwise one there (they differ by ~1 ulp).
+# A change of the reward in SwimmerCore._reward_numpy must be made here too (tests/test_backend.py
+# compares the two).
 @njit(**_JIT)
 def _heading(y, b, eta, n):
     acc = 0.0
@@ -964,8 +966,8 @@ def _heading(y, b, eta, n):
 
 
 @njit(**_JIT)
-def finish_step(y0, y, alive, div_now, vbar_last, vbar_inner, com0, vec, sc):
-    """The bookkeeping of a control period for N bodies after :func:`control_step`.
+def finish_step(y0, y, alive, div_now, vbar_last, vbar_inner, com0, vec, sc, cost_rate, t, steps):
+    """The bookkeeping of a control period for N bodies after :func:`control_step`, and the reward.
 
     :param y0, y: (N, 2n+4) states at the start and the end of the period.
     :param alive: (N,) bool, the bodies stepped; ``div_now`` (N,) bool, those that diverged in it.
@@ -973,16 +975,26 @@ def finish_step(y0, y, alive, div_now, vbar_last, vbar_inner, com0, vec, sc):
     :param com0: (N, 2) the centres of mass at the reset.
     :param vec: :func:`pack_chain`.
     :param sc: float64 scalars [dt, alpha (the speed average's), s (the target direction's sign, +-1),
-        clearance (m; 0: no self-contact check)].
+        clearance (m; 0: no self-contact check), |target speed|, w_cost, w_speed, c_ref, reward_floor,
+        max_steps, speed penalty (0 quadratic, 1 exact), speed_warmup (s)].
+    :param cost_rate: (N,) the period's mean cost (control_step's); ``t`` (N,) the time at its end;
+        ``steps`` (N,) int64 the steps taken, this one included.
     :returns: (contact now (N,) bool: stepped, not diverged, and closer than the clearance;
         v_step (N, 2) the period's mean velocity; vbar, inner (N, 2) the speed average's stages
         (the old ones for bodies not stepped); distance along the target direction since the reset
-        (N,); heading (N,)).
+        (N,); heading (N,); reward (N,); terminated (N,) bool; truncated (N,) bool).
     """
     N, ny = y.shape
     n = (ny - 4) // 2
     dt, alpha, sgn, clearance = sc[0], sc[1], sc[2], sc[3]
+    target, w_cost, w_speed, c_ref, floor = sc[4], sc[5], sc[6], sc[7], sc[8]
+    max_steps, exact, warmup = int(sc[9]), sc[10] > 0.5, sc[11]
+    vt0 = sgn * target  # v_target = (s, 0) |target speed|
+    vt1 = 0.0 * target
     eta = vec[_ETA]
+    reward = np.empty(N)
+    terminated = np.zeros(N, dtype=np.bool_)
+    truncated = np.zeros(N, dtype=np.bool_)
     contact = np.zeros(N, dtype=np.bool_)
     v_step = np.empty((N, 2))
     vbar = np.empty((N, 2))
@@ -1010,7 +1022,25 @@ def finish_step(y0, y, alive, div_now, vbar_last, vbar_inner, com0, vec, sc):
                 vbar[b, k] = vbar_last[b, k]
         dist[b] = (y[b, 2 * n] - com0[b, 0]) * sgn  # (com - com0) . (s, 0)
         heading[b] = _heading(y, b, eta, n)
-    return contact, v_step, vbar, inner, dist, heading
+        # the reward (SwimmerCore._reward_numpy): -w_cost c / c_ref - w_speed pen(|vbar - v*|^2 / |v*|^2)
+        e0 = (vbar[b, 0] - vt0) / target
+        e1 = (vbar[b, 1] - vt1) / target
+        pen = e0 * e0 + e1 * e1
+        if exact:
+            pen = math.sqrt(pen)
+        if warmup > 0.0 and not t[b] > warmup + 1e-9:
+            pen = 0.0
+        r = -w_cost * cost_rate[b] / c_ref - w_speed * pen
+        if not math.isfinite(r):
+            r = -floor
+        r = max(r, -floor)
+        term = div_now[b] or contact[b]
+        if term:  # the rest of the episode at the floor, this step included
+            r = -floor * (max_steps - steps[b] + 1)
+        reward[b] = r
+        terminated[b] = term
+        truncated[b] = steps[b] >= max_steps and not term
+    return contact, v_step, vbar, inner, dist, heading, reward, terminated, truncated
 
 
 @njit(**_JIT)
