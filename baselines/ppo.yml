@@ -115,6 +115,32 @@ swimenv/Jellyfish-v1:servo:
 swimenv/Leech-v1:servo:
   <<: *servo
 
+swimenv/Jellyfish-v1:torque:
+  <<: *torque
+
+swimenv/Leech-v1:torque:
+  <<: *torque
+
+# The policy-driven oscillator (action_mode="oscillator", issue 20): one decision every 20 ms sets 17
+# amplitudes, 17 phase offsets and one frequency; the env integrates the phase and tracks the shape.
+# gamma 0.96 / gae_lambda 0.8 / n_steps 64: the horizons of the 20 ms servo lever of the screening
+# (0.5 s, 2 strokes of the optimum; benchmarks/rl_screening.py), 16 x 64 = 1024 decisions per rollout.
+swimenv/Jellyfish-v0:oscillator: &oscillator
+  <<: *torque
+  env_kwargs: {action_mode: oscillator}
+  n_steps: 64
+  gamma: 0.96
+  gae_lambda: 0.8
+
+swimenv/Leech-v0:oscillator:
+  <<: *oscillator
+
+swimenv/Jellyfish-v1:oscillator:
+  <<: *oscillator
+
+swimenv/Leech-v1:oscillator:
+  <<: *oscillator
+
 # Rate costs. An entry may be keyed "<id>:<mode>:<cost>" (looked up before "<id>:<mode>"); none is
 # shipped, after this was measured. A rate cost (bending rate sum phi_dot^2, torque rate sum
 # u_dot^2) is a sum of squared time derivatives, so PPO's white exploration noise, resampled every

@@ -11,7 +11,8 @@ from here instead of spelling them; adding an algorithm or a mode is an edit of 
 * **Training modes** (``--mode``): how the agent acts on the env, and the env's ``action_mode`` it
   implies (:data:`MODE_ACTION_MODE`): ``torque`` (joint torques), ``servo`` (servo set points),
   ``residual`` (a bounded torque correction to the expert's, :class:`swimenv.rl.residual.ResidualVecEnv`),
-  ``gait`` (one stroke's joint phasors and frequency per decision).
+  ``gait`` (one stroke's joint phasors and frequency per decision), ``oscillator`` (per-joint amplitudes and
+  phase offsets and one frequency of a continuous oscillator, every decision: ``action_mode="oscillator"``).
 * **Exploration noises** (``--noise``): ``white``, ``pink``, ``gsde``, and the pairs with the
   algorithms that are supported (:data:`SUPPORTED_NOISES`), with the reason for each refused pair.
 
@@ -94,7 +95,8 @@ def check_algo(algo: str, flag: str = "--algo") -> str:
 
 
 # ---------------------------------------------------------------------------- training modes
-MODE_ACTION_MODE: dict[str, str] = {"torque": "torque", "servo": "servo", "residual": "torque", "gait": "gait"}
+MODE_ACTION_MODE: dict[str, str] = {"torque": "torque", "servo": "servo", "residual": "torque", "gait": "gait",
+                                   "oscillator": "oscillator"}
 MODES: tuple[str, ...] = tuple(MODE_ACTION_MODE)
 DEFAULT_MODE = "torque"
 RESIDUAL_MODE = "residual"  # the mode whose env gets the expert wrapper (ResidualVecEnv)
