@@ -53,8 +53,10 @@ def test_registry_tables_agree_and_the_classes_load():
     assert all(set(n) <= set(registry.NOISES) and registry.DEFAULT_NOISE in n
                for n in registry.SUPPORTED_NOISES.values())
     assert set(registry.OFF_POLICY_ALGOS) == set(registry.ALGO_NAMES) - {"ppo"}
-    assert registry.MODES == ("torque", "servo", "residual", "gait")
-    assert {registry.mode_env_kwargs(m)["action_mode"] for m in registry.MODES} == {"torque", "servo", "gait"}
+    assert registry.MODES == ("torque", "servo", "residual", "gait", "oscillator")
+    from swimenv.envs.config import ACTION_MODES  # every mode acts through one of the env's action modes
+
+    assert {registry.mode_env_kwargs(m)["action_mode"] for m in registry.MODES} == set(ACTION_MODES)
     assert registry.mode_env_kwargs("residual") == {"action_mode": "torque"}
     assert set(registry.TUNE_MODES) <= set(registry.MODES) and registry.DEMOS_MODE in registry.MODES
     for algo in registry.ALGO_NAMES:  # each has its hyperparameter file
