@@ -65,7 +65,7 @@ def test_registry_tables_agree_and_the_classes_load():
     assert [registry.ALGOS[a].__name__ for a in registry.ALGO_NAMES] == ["PPO", "SAC", "TD3", "TQC", "CrossQ"]
     with pytest.raises(ValueError, match="--algo must be one of ppo, sac, td3, tqc, crossq, got 'a2c'"):
         registry.check_algo("a2c")
-    with pytest.raises(ValueError, match="--mode must be one of torque, servo, residual, gait, got 'x'"):
+    with pytest.raises(ValueError, match="--mode must be one of torque, servo, residual, gait, oscillator, got 'x'"):
         registry.check_mode("x")
 
 
