@@ -48,7 +48,8 @@ SPEED = -0.1
 K_MAX = 8
 GAIN_STOP = 0.01
 CURVE_SPEEDS = (-0.04, -0.055, -0.07, -0.085, -0.1, -0.115, -0.13, -0.14)
-SOLVE = {"max_iter": 500, "max_cpu_time": 150.0}
+SOLVE = {"max_iter": 400, "max_cpu_time": 120.0}
+CELL_BUDGET = 11 * 60.0  # s of solving per cell: no K above once it is spent (one core, shared machine)
 
 t_start = time.perf_counter()
 
@@ -107,6 +108,11 @@ def study(cells: list[str], k_max: int) -> None:
             have = rows["rows"]
             k = len(have) + 1
             if k > k_max:
+                break
+            spent = sum(r.get("seconds", 0.0) for r in have)
+            if spent > CELL_BUDGET:
+                log(cell, f"budget spent ({spent:.0f} s): stop at K = {k - 1}")
+                rows["stopped"] = f"time budget {CELL_BUDGET:.0f} s spent at K = {k - 1}"
                 break
             if have:
                 prev = have[-1]

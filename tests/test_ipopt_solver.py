@@ -1,9 +1,12 @@
 """IPOPT on the collocation programme (swimenv.gait.ipopt_solver): KKT points, admissibility, the SLSQP
 optimum reproduced, and an independent simulation of a returned optimum.
 
-The solves share two module fixtures (nonlinear Jellyfish power at -0.1 m/s, K = 1 from the
-frequency-scaled start, K = 2 by continuation from it): a few minutes on one core.
+The solves share module fixtures (nonlinear Jellyfish power at -0.1 m/s, K = 1 from the
+frequency-scaled start: ~40 s on a shared core). The K = 2 solve (continuation from K = 1) takes ~6 min
+on the shared machine: its tests run with SWIMENV_SLOW=1.
 """
+
+import os
 
 import numpy as np
 import pytest
@@ -33,7 +36,10 @@ def k2(posture, k1):
     return solve_gait_ipopt(posture, "power", harmonics=2, initial=[k1], perturbed_starts=0)
 
 
-@pytest.mark.parametrize("which", ["k1", "k2"])
+SLOW = pytest.mark.skipif(not os.environ.get("SWIMENV_SLOW"), reason="K = 2 solve (~6 min): SWIMENV_SLOW=1")
+
+
+@pytest.mark.parametrize("which", ["k1", pytest.param("k2", marks=SLOW)])
 def test_kkt_point_and_admissible(request, posture, which):
     sol = request.getfixturevalue(which)
     g = sol.gait
@@ -60,6 +66,7 @@ def test_k1_agrees_with_slsqp(k1):
     assert k1.gait.peak_joint_angle < TaskRules().joint_limit
 
 
+@SLOW
 def test_k2_no_worse_than_k1(k1, k2):
     """The K = 2 search contains K = 1's optimum and starts there: issue 17's 0.566 mW at omega 24.3."""
     assert k2.mean_cost <= k1.mean_cost * (1 + 1e-9)
@@ -78,11 +85,12 @@ def test_speed_multiplier_matches_finite_difference(posture, k1):
     assert k1.speed_multiplier == pytest.approx(fd, rel=2e-2)
 
 
-def test_independent_simulation_of_the_k2_optimum(posture, k2):
+@pytest.mark.parametrize("which", ["k1", pytest.param("k2", marks=SLOW)])
+def test_independent_simulation_of_the_optimum(request, posture, which):
     """The full chain integrated by the env's RK4 (swimenv.model.simulate) with its joints forced onto the
     optimum's phi(t) by computed torque; heading and velocity free. Over the fifth period, its mean v_x
     and its mean input power theta_dot^T B_a u must be the optimiser's."""
-    g = k2.gait
+    g = request.getfixturevalue(which).gait
     from swimenv.model import Chain
 
     ch = Chain(posture.body)

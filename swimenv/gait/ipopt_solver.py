@@ -74,6 +74,7 @@ __all__ = ["IpoptSolution", "solve_gait_ipopt", "solve_in_k", "admissibility", "
 KKT_TARGET = 1e-6  # the residual every reported optimum must reach
 ONE_HARMONIC_STARTS = ("frequency-scaled", "large-slow", "asymmetric")
 _SAFETY = 1e-9  # relative margin on the rules at the constraint instants
+_DEBUG = False
 _JOINT_SELECT = 0.6  # rad: joints within this of the limit at a local extremum are constrained there
 
 
@@ -270,6 +271,32 @@ class _DenseRules:
             cm, ca_ = np.nonzero(d < self.c + widen * self.select_margin)
             self.c_tau, self.c_pair = self.tau_c[cm], ca_.astype(int)
 
+    def add_broken(self, p: np.ndarray) -> None:
+        """Add the dense-grid rows that p breaks (and their neighbours, two instants either side)."""
+        prob = self.prog.prob
+        ph, _ = prob.split(p)
+        dev = self.phi_dev(ph, self.tau_c)
+        phi = prob.phi_eta + dev
+        Mc = self.tau_c.size
+        off = np.arange(-2, 3)
+        for sign in (1.0, -1.0):
+            m_, j_ = np.nonzero(sign * phi > self.jl)
+            if m_.size:
+                mm = ((m_[:, None] + off) % Mc).ravel()
+                jj = np.repeat(j_, off.size)
+                self.j_tau = np.concatenate([self.j_tau, self.tau_c[mm]])
+                self.j_idx = np.concatenate([self.j_idx, jj]).astype(int)
+                self.j_sign = np.concatenate([self.j_sign, np.full(mm.size, sign)])
+        if self.has_contact:
+            theta = prob.eta + dev @ self.prog.P_phi.T
+            d = segment_distances(self.prog.chain, theta).d
+            cm, ca_ = np.nonzero(d < self.c)
+            if cm.size:
+                mm = ((cm[:, None] + off) % Mc).ravel()
+                key = np.unique(np.concatenate([np.repeat(ca_, off.size) * Mc + mm,
+                                                self.c_pair * Mc + np.rint(self.c_tau / (2 * np.pi) * Mc).astype(int)]))
+                self.c_tau, self.c_pair = self.tau_c[key % Mc], (key // Mc).astype(int)
+
     def clearance_gap(self, p: np.ndarray, check_points: int) -> float:
         """min_t d - c at p (m): how far the closest pair is from contact."""
         prob = self.prog.prob
@@ -431,6 +458,8 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
     if rows.has_contact:
         gap = rows.clearance_gap(prog.p_of(z), check_points)
         widen = max(1.0, gap / rows.select_margin + 0.5)
+        if widen <= 1.0:  # a start on the rules (an optimum): rows a little wider, so a new harmonic does not
+            rows.select_margin *= 2.0  # break them at once
     else:
         widen = 1.0
     reselect = True
@@ -482,8 +511,11 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
                 "ipopt.compl_inf_tol": tol, "ipopt.acceptable_tol": 10 * tol,
                 "ipopt.max_iter": int(max_iter), "ipopt.max_cpu_time": float(max_cpu_time),
                 "ipopt.mu_strategy": "adaptive", "ipopt.bound_relax_factor": 0.0}
+        if widen > 1.0:  # rows chosen far from the optimum: only get near it, the rows are chosen anew there
+            opts.update({"ipopt.tol": 1e-6, "ipopt.dual_inf_tol": 1e-6, "ipopt.compl_inf_tol": 1e-6,
+                         "ipopt.acceptable_tol": 1e-4, "ipopt.constr_viol_tol": 1e-8})
         kw = {}
-        if mu_init is not None and rounds == 1:  # a start near an optimum: a small first barrier parameter
+        if mu_init is not None and lam_g is None:  # a start near an optimum: a small first barrier parameter
             opts["ipopt.mu_init"] = float(mu_init)
         if lam_g is not None:  # same rows, shifted bounds: warm start from the last KKT point
             opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-8,
@@ -501,13 +533,22 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
         if its.get("inf_du"):
             inf_du, inf_pr, mu = float(its["inf_du"][-1]), float(its["inf_pr"][-1]), float(its["mu"][-1])
         z_new = np.asarray(sol["x"], dtype=float).ravel()
+        if _DEBUG:
+            print(f"round {rounds}: rows {rows.n_rows}, widen {widen:.2f}, warm {lam_g is not None}, {status}, "
+                  f"{int(st.get('iter_count', 0))} it, f {float(sol['f']):.6g}, {time.perf_counter() - t0:.1f} s",
+                  flush=True)
         if not np.all(np.isfinite(z_new)):
             break
         worst = rows.worst_violation(prog.p_of(z_new), check_points)
-        if worst > 1e-2 and reselect:  # the iterates left the selected rows behind: select anew there
-            z, widen, reselect = z_new, 1.0, True
+        if worst > 1e-2:  # the iterates broke rules the rows did not carry: add them, restart from z
+            rows.add_broken(prog.p_of(z_new))
+            reselect, lam_g = False, None
             continue
         z = z_new
+        if widen > 1.0:  # the first rows were chosen far from the optimum: choose them anew near it
+            widen, reselect = 1.0, True
+            mu_init = 1e-6
+            continue
         lam_g = np.asarray(sol["lam_g"], dtype=float).ravel()
         lam_x = np.asarray(sol["lam_x"], dtype=float).ravel()
         if worst <= 0.0:
