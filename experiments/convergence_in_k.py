@@ -147,7 +147,7 @@ def best_row(rows: list[dict]) -> dict:
     return min(ok, key=lambda r: r["cost"])
 
 
-def curve(cells: list[str]) -> None:
+def curve(cells: list[str], labels: tuple[str, ...] = ("K1", "Kbest")) -> None:
     """C*(v) at CURVE_SPEEDS, K = 1 and the cell's best K, by continuation in speed from -0.1 m/s."""
     res = load(OUT_JSON)
     out = load(CURVE_JSON)
@@ -168,6 +168,8 @@ def curve(cells: list[str]) -> None:
                           "negative, swimming faster in -x costs more; the multiplier of |v_x - v_target| is its "
                           "absolute value (an exact penalty needs a weight above it)"}
         for label, start in (("K1", k1), ("Kbest", best)):
+            if label not in labels:
+                continue
             pts = entry.setdefault(label, [])
             done = {round(p[0], 3) for p in pts}
             # continuation outward from -0.1 m/s, each speed from its neighbour's optimum, omega scaled by speed
@@ -185,7 +187,7 @@ def curve(cells: list[str]) -> None:
                 try:
                     sol = solve_gait_ipopt(posture, cost, harmonics=start["K"], rules=TaskRules(), target_speed=v,
                                            initial=[(f"{1e3 * near:.0f} mm/s optimum", ph, w * v / near)],
-                                           perturbed_starts=0, **SOLVE)
+                                           perturbed_starts=0, mu_init=1e-6, **SOLVE)
                 except Exception as exc:  # noqa: BLE001
                     log(cell, label, v, "failed:", exc)
                     continue
@@ -206,7 +208,9 @@ def render() -> None:
              "v_x = -100 mm/s, the env's rules (|phi_j| <= 0.9 pi, non-adjacent links >= 2.98 mm apart), nonlinear "
              "dynamics (eq. 1, rotation free). KKT = relative projected-gradient residual on the solved "
              "constraints; dual inf = IPOPT's final scaled dual infeasibility; compl = max lambda_i g_i; "
-             "admissible = rules kept on 400 and 2048 instants a period; gain = (C_{K-1} - C_K) / C_{K-1}.", ""]
+             "admissible = rules kept on 400 and 2048 instants a period; gain = (C_{K-1} - C_K) / C_{K-1}. A row "
+             "whose KKT residual is above 1e-6 stopped at IPOPT's max_iter / max_cpu_time: an admissible gait at the "
+             "target speed (an upper bound on the K-harmonic optimum), not a certified KKT point.", ""]
     for cell, data in res.get("cells", {}).items():
         cost = CELLS[cell][1]
         unit, sc, _ = UNITS[cost]
@@ -225,6 +229,8 @@ def render() -> None:
                          f"{r['admissible_400']}/{r['admissible_2048']} | {r['rule_margin']:.1e} | {r['seconds']:.0f} | "
                          f"{r['start']} |")
             prev = r["cost"]
+        if data.get("stopped"):
+            lines.append(f"Stopped: {data['stopped']}.")
         lines.append("")
         ok = [r for r in data["rows"] if "cost" in r]
         if ok:
@@ -274,6 +280,7 @@ def main() -> None:
     ap.add_argument("--cells", default=",".join(CELLS), help="comma-separated cells")
     ap.add_argument("--k-max", type=int, default=K_MAX)
     ap.add_argument("--curve", action="store_true", help="the cost-speed curve (after the study)")
+    ap.add_argument("--curve-labels", default="K1,Kbest", help="with --curve: K1, Kbest or both")
     ap.add_argument("--render", action="store_true", help="only the markdown and the figure")
     a = ap.parse_args()
     cells = [c.strip() for c in a.cells.split(",") if c.strip()]
@@ -282,7 +289,7 @@ def main() -> None:
         raise SystemExit(f"unknown cells {unknown}; choose from {list(CELLS)}")
     if not a.render:
         if a.curve:
-            curve(cells)
+            curve(cells, tuple(t.strip() for t in a.curve_labels.split(",")))
         else:
             study(cells, a.k_max)
     render()
