@@ -145,8 +145,10 @@ LEVERS: dict[str, Lever] = {
                       (*_A[:4], "--algo", "crossq", "--hyper", "gamma=0.96")),
     "h-osc": Lever("the policy-driven oscillator (action_mode=oscillator: amplitudes, phase offsets and a frequency "
                    "every 20 ms, the oscillator's phase in the observation; a = 0 is a stroke) with a's PPO settings",
-                   ("--mode", "servo", "--env-kwarg", "action_mode=oscillator", "--hyper", "gamma=0.96",
+                   ("--mode", "oscillator", "--hyper", "gamma=0.96",
                     "--hyper", "gae_lambda=0.8", "--hyper", "n_steps=64")),
+    "h-osc-v1": Lever("h-osc on swimenv/Jellyfish-v1 (the exact speed penalty, 6 s episodes): the two levers together",
+                      ("--mode", "oscillator"), env_id="swimenv/Jellyfish-v1"),
     "h-v1": Lever("a on swimenv/Jellyfish-v1 (the exact speed penalty w = 3 mu, speed_tau 1 s, a 2 s warm-up, "
                   "6 s episodes; baselines/ppo.yml entry swimenv/Jellyfish-v1:servo = the servo entry)",
                   _A, env_id="swimenv/Jellyfish-v1"),
@@ -411,7 +413,7 @@ def run_one(cfg: Config, lever: str, seed: int) -> int:
             print(f"{lever} seed {seed}: swimenv train exited {rc}", file=sys.stderr)
             return rc
     ev = final_evaluation(cfg, lever, seed)
-    print(f"{lever} seed {seed}: v_x {1e3 * ev['v_x']:.1f} mm/s, cost {1e3 * ev['mean_cost']:.3f} mW, "
+    print(f"{lever} seed {seed}: v_x {_fmt(ev['v_x'], 1e3)} mm/s, cost {_fmt(ev['mean_cost'], 1e3, 3)} mW, "
           f"ended early {ev['terminated_rate']:.2f}", flush=True)
     return 0
 
@@ -421,7 +423,8 @@ def _read_csv(path: Path) -> list[dict]:
     if not path.exists():
         return []
     with path.open() as f:
-        return [{k: (int(float(v)) if k == "timesteps" else float(v)) for k, v in r.items()} for r in csv.DictReader(f)]
+        return [{k: (int(float(v)) if k == "timesteps" else float(v) if v not in ("", None) else math.nan)
+                 for k, v in r.items()} for r in csv.DictReader(f)]
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -479,7 +482,8 @@ def collect(cfg: Config) -> list[dict]:
             if not (ev_p.exists() and res_p.exists()):
                 continue
             ev, res, curve = json.loads(ev_p.read_text()), json.loads(res_p.read_text()), _read_csv(d / "eval.csv")
-            best = min(curve, key=lambda r: r["v_x"]) if curve else None
+            fin = [r for r in curve if math.isfinite(r["v_x"])]
+            best = min(fin, key=lambda r: r["v_x"]) if fin else None
             at = [r for r in curve if r["timesteps"] <= cfg.compare_at]
             seeds.append({"seed": int(d.name[4:]), "v_x": ev["v_x"], "v_x_sd": ev.get("v_x_sd"),
                           "mean_cost": ev["mean_cost"], "terminated_rate": ev["terminated_rate"],
@@ -512,6 +516,7 @@ def collect(cfg: Config) -> list[dict]:
 
 
 def _fmt(x, scale=1.0, nd=1):
+    """``scale x`` with ``nd`` decimals; a dash for None / NaN."""
     return "–" if x is None or not math.isfinite(x) else f"{scale * x:.{nd}f}"
 
 
@@ -559,24 +564,29 @@ def draw_figure(cfg: Config, rows: list[dict]) -> None:
     import matplotlib.pyplot as plt
 
     fig, (ax_v, ax_c) = plt.subplots(1, 2, figsize=(12, 4.6))
-    cmap = plt.get_cmap("tab10")
+    cmap = plt.get_cmap("tab20")
     for i, r in enumerate(rows):
         for s in r["seeds"]:
             curve = _read_csv(run_dir(cfg, r["lever"], s["seed"]) / "eval.csv")
             if not curve:
                 continue
             x = [c["timesteps"] / 1e3 for c in curve]
-            kw = dict(color=cmap(i % 10), lw=1.6 if s["seed"] == 0 else 0.8, alpha=1.0 if s["seed"] == 0 else 0.6,
+            kw = dict(color=cmap((2 * i) % 20 if i < 10 else (2 * (i - 10) + 1) % 20), ls="-" if i < 10 else "--", lw=1.6 if s["seed"] == 0 else 0.8, alpha=1.0 if s["seed"] == 0 else 0.6,
                       label=r["lever"] if s["seed"] == r["seeds"][0]["seed"] else None)
             ax_v.plot(x, [1e3 * c["v_x"] for c in curve], **kw)
             ax_c.plot(x, [1e3 * c["mean_cost"] for c in curve], **kw)
+            if s["v_x"] is not None and s["mean_cost"] is not None:  # the final 6 s evaluation
+                ax_v.plot(s["steps"] / 1e3, 1e3 * s["v_x"], marker="*", ms=9, color=kw["color"], ls="none", alpha=0.9)
+                ax_c.plot(s["steps"] / 1e3, 1e3 * s["mean_cost"], marker="*", ms=9, color=kw["color"], ls="none",
+                          alpha=0.9)
     ax_v.axhline(1e3 * cfg.target_speed, color="k", ls="--", lw=1, label="target -100 mm/s")
     ax_c.axhline(1e3 * cfg.optimum_cost, color="k", ls="--", lw=1, label="K = 1 optimum 0.653 mW")
     ax_v.set(xlabel="env steps (k)", ylabel="v_x (mm/s)", title="speed (training evaluations, 4 x 2 s episodes)")
     ax_c.set(xlabel="env steps (k)", ylabel="mean power (mW)", title="cost", yscale="log")
-    ax_v.legend(fontsize=7, ncol=2)
-    ax_c.legend(fontsize=7, ncol=2)
-    fig.suptitle("RL screening, nonlinear Jellyfish, power: thick = seed 0, thin = seeds 1, 2")
+    ax_v.legend(fontsize=6, ncol=3, loc="upper left", framealpha=0.6)
+    ax_c.legend(fontsize=6, ncol=3, loc="lower right", framealpha=0.6)
+    fig.suptitle("RL screening, nonlinear Jellyfish, power: thick = seed 0, thin = seeds 1, 2; "
+                 "* = final evaluation (8 x 6 s episodes)")
     fig.tight_layout()
     cfg.figure.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(cfg.figure, dpi=110)
