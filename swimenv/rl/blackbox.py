@@ -79,8 +79,12 @@ def _episodes(envs, actions: np.ndarray, seed: int, skip: int = 2):
         wc += np.where(steady, info["cost_rate"] * st, 0.0)
         w += np.where(steady, st, 0.0)
         term_any |= live & te
+        ended = live & (te | tr)
         done |= te | tr
         k += 1
+        if ended.any() and not done.all():
+            # autoreset is off and an ended body may not be stepped: restart it; its later steps are ignored
+            envs.reset(options={"reset_mask": ended})
     with np.errstate(invalid="ignore", divide="ignore"):
         return ret, np.where(w > 0, wv / w, np.nan), np.where(w > 0, wc / w, np.nan), term_any
 
