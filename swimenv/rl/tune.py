@@ -198,6 +198,47 @@ def _storage_url(storage: str) -> str:
     return storage
 
 
+@contextlib.contextmanager
+def _serial_waiting_trial_pops(url: str):
+    """On an SQLite storage, take enqueued (WAITING) trials one worker at a time.
+
+    SQLite has no ``SELECT ... FOR UPDATE``, so two workers that pop the queue at the same moment can
+    both set the same WAITING trial to RUNNING; the second to finish it then fails with "Cannot tell a
+    COMPLETE trial" (optuna issue #4621; seen here in 1 of 4 runs of ``tests/test_tune.py``). An
+    exclusive ``fcntl`` lock on ``<database>.pop.lock`` around :meth:`optuna.study.Study._pop_waiting_trial_id`
+    makes the read and the state change one step across processes. Other storages lock rows themselves.
+    """
+    from sqlalchemy.engine import make_url
+
+    path = None
+    if not url.endswith(".log"):
+        u = make_url(url)
+        if u.drivername.startswith("sqlite") and u.database and u.database != ":memory:":
+            path = u.database + ".pop.lock"
+    if path is None:
+        yield
+        return
+    import fcntl
+
+    import optuna
+
+    orig = optuna.study.Study._pop_waiting_trial_id
+
+    def pop(self):
+        with open(path, "a") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                return orig(self)
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+    optuna.study.Study._pop_waiting_trial_id = pop
+    try:
+        yield
+    finally:
+        optuna.study.Study._pop_waiting_trial_id = orig
+
+
 def prepare_study(url: str, study: str, *, attempts: int = 10) -> None:
     """Create the storage's schema and the study (``load_if_exists=True``) before rl-zoo opens it.
 
@@ -363,7 +404,7 @@ def tune(env_id: str, *, cost: str | None = None, mode: str = "torque", algo: st
         sampler=sampler, pruner=pruner, n_startup_trials=int(n_startup_trials), n_evaluations=int(n_evaluations),
         seed=int(seed), verbose=int(verbose), no_optim_plots=True, device="cpu", config=str(zoo_cfg))
     prepare_study(url, study)
-    with _patched_sampler(algo, _base_log_std(raw), n_envs):
+    with _patched_sampler(algo, _base_log_std(raw), n_envs), _serial_waiting_trial_pops(url):
         exp.setup_experiment()
         exp.hyperparameters_optimization()
 
