@@ -44,7 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mode", default=DEFAULT_MODE, choices=list(MODES),
                    help="torque: the agent sets joint torques; servo: servo set points; "
                         "residual: a bounded torque correction to the expert's; gait: one stroke's "
-                        "joint phasors and frequency per decision (action_mode='gait')")
+                        "joint phasors and frequency per decision (action_mode='gait'); oscillator: per-joint "
+                        "amplitudes, phase offsets and one frequency every 20 ms (action_mode='oscillator')")
     p.add_argument("--timesteps", type=int, default=None,
                    help="env-step budget, 1..1e10 (default: n_timesteps of the entry)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
