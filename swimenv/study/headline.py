@@ -28,6 +28,7 @@ __all__ = ["Yardstick", "Entry", "HeadlineRow", "headline_rows", "headline_markd
 CURVES_PATH = EXPERIMENTS / "results" / "cost_speed_curve.json"
 CONVERGENCE_PATH = EXPERIMENTS / "results" / "convergence_in_k.json"
 SPEED_TOLERANCE = 0.05
+KKT_MAX = 1e-6  # an optimum is drawn / used only when the solver certified it (issue 17)
 COLUMNS = ("optimum K=1", "optimum best K", "paper's gait", "RL from scratch", "black-box search", "expert-helped")
 UNITS = {"power": ("mW", 1e3), "bending_rate": ("rad²/s²", 1.0), "torque_rate": ("(µN·m)²/s²", 1e12)}
 Key = tuple[str, str, str]  # (env id, cost, dynamics)
@@ -118,9 +119,17 @@ def load_curves(path: Path = CURVES_PATH) -> dict:
             env = f"swimenv/{env}-v0"
 
         def pts(v):
-            return [(float(a) * 1e-3, float(b)) for a, b in v] if isinstance(v, list) else []
+            """(v m/s, cost) of the certified points: rows [v mm/s, cost, (omega, KKT residual, admissible)]."""
+            out = []
+            for p in v if isinstance(v, list) else []:
+                kkt = p[3] if len(p) > 3 else 0.0
+                ok = bool(p[4]) if len(p) > 4 else True
+                if kkt is not None and kkt <= KKT_MAX and ok and p[1] is not None:
+                    out.append((float(p[0]) * 1e-3, float(p[1])))
+            return out
 
-        out[(env, cost, dyn)] = {"K1": pts(d.get("K1")), "Kbest": pts(d.get("Kbest")), "K_best": d.get("K_best")}
+        kb = pts(d.get("Kbest"))
+        out[(env, cost, dyn)] = {"K1": pts(d.get("K1")), "Kbest": kb, "K_best": d.get("K_best") if kb else None}
     return out
 
 
@@ -234,6 +243,8 @@ def plot_cost_speed(path: Path, rows: list[dict], curves: dict | None = None) ->
         u, s = UNITS.get(key[1], ("", 1.0))
         c = curves.get(key, {})
         for name, style in (("K1", "C3-"), ("Kbest", "k-")):
+            if name == "Kbest" and (c.get("K_best") or 1) <= 1:
+                continue  # the best K is K = 1: one curve
             pts = sorted(c.get(name) or [])
             if pts:
                 lab = "optimum C*(v), K=1" if name == "K1" else f"optimum C*(v), K={c.get('K_best')}"
@@ -243,7 +254,8 @@ def plot_cost_speed(path: Path, rows: list[dict], curves: dict | None = None) ->
                 continue
             fam = _family(r["agent"])
             if r["agent"].startswith("expert"):
-                mk, col = ("*", "C3") if r["agent"].startswith("expert-optimal") else ("D", "k")
+                mk, col = {"expert-optimal": ("*", "C3"), "expert-optimal-K": ("P", "k"),
+                           "expert-matched": ("d", "0.5")}.get(r["agent"], ("D", "k"))
                 ax.plot(1e3 * r["v_x"], s * r["mean_cost"], mk, color=col, ms=8, label=r["agent"])
                 continue
             if fam is None:
@@ -251,6 +263,10 @@ def plot_cost_speed(path: Path, rows: list[dict], curves: dict | None = None) ->
             ax.errorbar(1e3 * r["v_x"], s * r["mean_cost"], xerr=1e3 * (r.get("v_x_sd") or 0.0),
                         yerr=s * (r.get("mean_cost_sd") or 0.0), fmt=markers[fam], ms=5, capsize=2, label=r["agent"])
         ax.axvline(-100.0, color="r", lw=0.7, alpha=0.6, ls="--", label="target")
+        ys = [s * r["mean_cost"] for r in rows if (r["env"], r["cost"], r["dynamics"]) == key
+              and r.get("mean_cost") and r.get("v_x") is not None]
+        if key[1] != "power" and ys and min(ys) > 0 and max(ys) / min(ys) > 30:
+            ax.set_yscale("log")  # a rate cost over decades (the expert's feedback jitter): every point visible
         ax.set_xlabel("mean v_x (mm/s)")
         ax.set_ylabel(f"mean {key[1]} ({u})")
         ax.set_title(_cell_name(key), fontsize=9)
