@@ -133,6 +133,11 @@ def load_curves(path: Path = CURVES_PATH) -> dict:
     return out
 
 
+def _cell_keys(rows: list[dict]) -> list[Key]:
+    """The cells of the study's rows, in their order of appearance."""
+    return list(dict.fromkeys((r["env"], r["cost"], r["dynamics"]) for r in rows))
+
+
 def headline_rows(rows: list[dict], curves: dict | None = None) -> list[HeadlineRow]:
     """One :class:`HeadlineRow` per cell of the study's rows (:func:`swimenv.study.report.collect`).
 
@@ -140,11 +145,7 @@ def headline_rows(rows: list[dict], curves: dict | None = None) -> list[Headline
     has it, else the optimiser's best-K cost at the target speed from ``curves`` (interpolated on C*(v)).
     """
     curves = load_curves() if curves is None else curves
-    keys = []
-    for r in rows:
-        k = (r["env"], r["cost"], r["dynamics"])
-        if k not in keys:
-            keys.append(k)
+    keys = _cell_keys(rows)
     out = []
     for key in keys:
         cell = [r for r in rows if (r["env"], r["cost"], r["dynamics"]) == key]
@@ -230,11 +231,7 @@ def plot_cost_speed(path: Path, rows: list[dict], curves: dict | None = None) ->
     import matplotlib.pyplot as plt
 
     curves = load_curves() if curves is None else curves
-    keys = []
-    for r in rows:
-        k = (r["env"], r["cost"], r["dynamics"])
-        if k not in keys:
-            keys.append(k)
+    keys = _cell_keys(rows)
     ncol = min(3, max(1, len(keys)))
     nrow = math.ceil(len(keys) / ncol) if keys else 1
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.8 * nrow), squeeze=False)
