@@ -60,9 +60,9 @@ from swimenv.gait.nonlinear import (
     NonlinearGait,
     StartResult,
     UnreachableTargetError,
-    _frequency_scaled,
     _mirror_symmetric,
     _Programme,
+    one_harmonic_starts,
 )
 from swimenv.gait.periodic import DYNAMICS, PeriodicProblem, PeriodicSolveError
 from swimenv.model.chain import Chain
@@ -600,23 +600,9 @@ def _certify(run: _Run) -> tuple[float, float, float, float]:
 
 # ------------------------------------------------------------------------------ driver
 def _starts_k1(posture, cost, prob1, target, starts, symmetric):
-    from swimenv.gait.solver import _as_bilinear, solve_gait
+    from swimenv.gait.solver import _as_bilinear
 
-    bm = _as_bilinear(posture)
-    paper = solve_gait(bm, cost, amplitude_bound=10.0)
-    ph0 = paper.joint_phasor[None, :]
-    w_fs = _frequency_scaled(prob1, ph0, paper.omega, target)
-    rng = np.random.default_rng(12345)
-    cand = []
-    if "frequency-scaled" in starts:
-        cand.append(("frequency-scaled", ph0, w_fs))
-    if "large-slow" in starts:
-        cand.append(("large-slow", 1.6 * ph0, 0.65 * w_fs))
-    if "amplitude" in starts:
-        cand.append(("amplitude", 1.3 * ph0, 0.9 * w_fs))
-    if "asymmetric" in starts and not symmetric:
-        pert = 0.05 * np.abs(ph0).max() * (rng.standard_normal(ph0.shape) + 1j * rng.standard_normal(ph0.shape))
-        cand.append(("asymmetric", ph0 + pert, w_fs))
+    cand, paper = one_harmonic_starts(_as_bilinear(posture), cost, prob1, target, starts, symmetric)
     return cand, abs(paper.mean_cost)
 
 

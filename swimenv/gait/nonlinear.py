@@ -43,7 +43,7 @@ from swimenv.gait.periodic import DYNAMICS, PeriodicProblem, PeriodicSolveError,
 from swimenv.model.chain import Chain
 from swimenv.model.contact import TaskRules, _closest, non_adjacent_pairs, segment_distances
 
-__all__ = ["NonlinearGait", "StartResult", "UnreachableTargetError", "solve_nonlinear_gait", "profile_similarity",
+__all__ = ["NonlinearGait", "StartResult", "UnreachableTargetError", "solve_nonlinear_gait", "one_harmonic_starts", "profile_similarity",
            "KKT_TOLERANCE", "DEFAULT_STARTS", "clear_nonlinear_cache"]
 
 KKT_TOLERANCE = 1e-4  # relative projected-gradient residual accepted at a returned optimum
@@ -504,6 +504,30 @@ def _mirror_symmetric(ph: np.ndarray, atol: float = 1e-6) -> bool:
     return bool(np.max(np.abs(ph - ph[:, ::-1])) <= atol * max(np.max(np.abs(ph)), 1e-300))
 
 
+def one_harmonic_starts(bm, cost, prob1: PeriodicProblem, target: float, starts, symmetric: bool):
+    """The named one-harmonic starts, ``[(name, phasors (1, l), omega), ...]``, and the paper's gait they derive
+    from: the bilinear optimum of Theorem 1 (bound 10) frequency-scaled to the target speed on ``prob1``'s
+    dynamics, a large slow stroke (x1.6 amplitude, x0.65 frequency), a larger one (x1.3, x0.9), and the
+    first with a small mirror-breaking perturbation (fixed seed). Shared by the SLSQP and IPOPT solves."""
+    from swimenv.gait.solver import solve_gait
+
+    paper = solve_gait(bm, cost, amplitude_bound=10.0)
+    ph0 = paper.joint_phasor[None, :]
+    w_fs = _frequency_scaled(prob1, ph0, paper.omega, target)
+    rng = np.random.default_rng(12345)
+    cand = []
+    if "frequency-scaled" in starts:
+        cand.append(("frequency-scaled", ph0, w_fs))
+    if "large-slow" in starts:
+        cand.append(("large-slow", 1.6 * ph0, 0.65 * w_fs))
+    if "amplitude" in starts:
+        cand.append(("amplitude", 1.3 * ph0, 0.9 * w_fs))
+    if "asymmetric" in starts and not symmetric:
+        pert = 0.05 * np.abs(ph0).max() * (rng.standard_normal(ph0.shape) + 1j * rng.standard_normal(ph0.shape))
+        cand.append(("asymmetric", ph0 + pert, w_fs))
+    return cand, paper
+
+
 def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | None = None, dynamics: str = "nonlinear",
                          harmonics: int = 1, rules: TaskRules | None = None, amplitude_bound: float | None = None,
                          symmetric: bool = False, starts: tuple[str, ...] = DEFAULT_STARTS, points: int | None = None,
@@ -532,7 +556,7 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
     :raises UnreachableTargetError: no start reaches the target speed under the rules.
     :raises GaitError: unactuated joints, or a symmetric search on an asymmetric posture.
     """
-    from swimenv.gait.solver import _as_bilinear, mirror_map, solve_gait
+    from swimenv.gait.solver import _as_bilinear, mirror_map
 
     t0 = time.perf_counter()
     cost = get_cost(cost)
@@ -568,22 +592,9 @@ def solve_nonlinear_gait(posture, cost: str | Cost, *, target_speed: float | Non
     prob1 = PeriodicProblem(chain, posture.eta, cost, harmonics=1, points=M if K == 1 else 25,
                             dynamics=dynamics, bilinear=bm, steady_velocity=steady_velocity)
     # ---- starts (one harmonic)
-    paper = solve_gait(bm, cost, amplitude_bound=10.0)
-    ph0 = paper.joint_phasor[None, :]
-    w_fs = _frequency_scaled(prob1, ph0, paper.omega, target)
-    cand = []
-    rng = np.random.default_rng(12345)
-    if "frequency-scaled" in starts:
-        cand.append(("frequency-scaled", ph0, w_fs))
-    if "large-slow" in starts:
-        cand.append(("large-slow", 1.6 * ph0, 0.65 * w_fs))
-    if "amplitude" in starts:
-        cand.append(("amplitude", 1.3 * ph0, 0.9 * w_fs))
-    if "asymmetric" in starts and not symmetric:
-        pert = 0.05 * np.abs(ph0).max() * (rng.standard_normal(ph0.shape) + 1j * rng.standard_normal(ph0.shape))
-        cand.append(("asymmetric", ph0 + pert, w_fs))
-    if not cand:
-        cand.append(("frequency-scaled", ph0, w_fs))
+    cand, paper = one_harmonic_starts(bm, cost, prob1, target, starts or ("frequency-scaled",), symmetric)
+    if not cand:  # only "asymmetric" asked for with symmetric=True
+        cand, paper = one_harmonic_starts(bm, cost, prob1, target, ("frequency-scaled",), symmetric)
 
     def run(prob, name, ph, w):
         c_scale = abs(paper.mean_cost)
