@@ -152,6 +152,19 @@ LEVERS: dict[str, Lever] = {
     "h-v1": Lever("a on swimenv/Jellyfish-v1 (the exact speed penalty w = 3 mu, speed_tau 1 s, a 2 s warm-up, "
                   "6 s episodes; baselines/ppo.yml entry swimenv/Jellyfish-v1:servo = the servo entry)",
                   _A, env_id="swimenv/Jellyfish-v1"),
+    # session 7: the oscillator with a larger initial exploration (h-osc kept the entry's sd 0.03 and never
+    # moved its frequency or wave direction), and torque mode (issue 20 item 4)
+    "h-osc-sd": Lever("h-osc with log_std_init -2 (action sd 0.135: phase offsets +-0.42 rad, amplitudes x1.57, "
+                      "frequency x1.22 a standard deviation; h-osc's entry has sd 0.03)",
+                      ("--mode", "oscillator", "--hyper", "gamma=0.96", "--hyper", "gae_lambda=0.8",
+                       "--hyper", "n_steps=64", "--hyper",
+                       f"policy_kwargs=dict(log_std_init=-2.0, {_NET})")),
+    "t-clock": Lever("torque mode (1 ms decisions, the torque entry: gamma 0.9995, gae_lambda 0.99) + "
+                     "phase_clock=gait", ("--mode", "torque", "--env-kwarg", "phase_clock=gait")),
+    "t-clock-free": Lever("t-clock without the self-contact rule (contact_clearance=0; the joint limit kept): "
+                          "the first stage a curriculum on contact_clearance would start from",
+                          ("--mode", "torque", "--env-kwarg", "phase_clock=gait", "--env-kwarg",
+                           "contact_clearance=0")),
 }
 
 
@@ -374,8 +387,13 @@ def final_evaluation(cfg: Config, lever: str, seed: int) -> dict:
 
     out = run_dir(cfg, lever, seed)
     path = out / "evaluation.json"
+    trained = _trained_steps(out)
     if path.exists():
-        return json.loads(path.read_text())
+        ev = json.loads(path.read_text())
+        if ev.get("trained_steps") == trained or trained is None:
+            return ev
+        print(f"{lever} seed {seed}: evaluation of {ev.get('trained_steps', 'an earlier')} steps, the model has "
+              f"{trained}: evaluated again", flush=True)
     over = {"episode_seconds": cfg.eval_episode_seconds}
     if LEVERS[lever].algo == "ars":
         from stable_baselines3.common.vec_env import VecNormalize
@@ -395,8 +413,19 @@ def final_evaluation(cfg: Config, lever: str, seed: int) -> dict:
                                   transient=cfg.transient)
         ev["policy"] = _rel(out)
     ev = {k: v for k, v in ev.items() if k != "traces"}
+    ev["trained_steps"] = trained
     write_json_atomic(path, ev)
     return ev
+
+
+def _trained_steps(out: Path) -> int | None:
+    """The env steps the run's final model was trained for (its result.json), None if unknown."""
+    p = out / "result.json"
+    if not p.exists():
+        return None
+    res = json.loads(p.read_text())
+    n = res.get("num_timesteps", res.get("timesteps"))
+    return None if n is None else int(n)
 
 
 def run_one(cfg: Config, lever: str, seed: int) -> int:

@@ -28,7 +28,7 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from swimenv.gait.ipopt_solver import solve_gait_ipopt  # noqa: E402
+from swimenv.gait.ipopt_solver import KKT_TARGET, solve_gait_ipopt  # noqa: E402
 from swimenv.model import BodyParams, make_posture  # noqa: E402
 from swimenv.model.contact import TaskRules  # noqa: E402
 
@@ -37,19 +37,23 @@ OUT_MD = "experiments/results/convergence_in_k.md"
 CURVE_JSON = "experiments/results/cost_speed_curve.json"
 FIGURE = "docs/figures/convergence_in_k.png"
 CELLS = {  # cell: (posture, cost, one-harmonic starts, perturbed starts per K > 1)
-    "Jellyfish/power": ("u", "power", ("frequency-scaled",), 0),
-    "Jellyfish/bending_rate": ("u", "bending_rate", ("frequency-scaled",), 0),
+    "Jellyfish/power": ("u", "power", ("frequency-scaled",), 1),
+    "Jellyfish/bending_rate": ("u", "bending_rate", ("frequency-scaled", "large-slow", "asymmetric", "amplitude"), 1),
     "Jellyfish/torque_rate": ("u", "torque_rate", ("frequency-scaled", "large-slow", "asymmetric"), 1),
     "Leech/power": ("straight", "power", ("frequency-scaled",), 0),
 }
+# K = 1 starts beyond the one-harmonic ones: the best gait of the study's CMA-ES search of the cell (issue 17
+# item 3: the reported optimum is the best of all starts, CMA-ES's gait among them)
+CMAES_STARTS = {"Jellyfish/torque_rate": "experiments/runs/gait-cmaes/Jellyfish-v0/torque_rate/nonlinear/seed0"}
 UNITS = {"power": ("mW", 1e3, "W"), "bending_rate": ("rad^2/s^2", 1.0, "rad^2/s^2"),
          "torque_rate": ("nN^2 m^2/s^2", 1e18, "N^2 m^2/s^2")}
 SPEED = -0.1
 K_MAX = 8
 GAIN_STOP = 0.01
 CURVE_SPEEDS = (-0.04, -0.055, -0.07, -0.085, -0.1, -0.115, -0.13, -0.14)
-SOLVE = {"max_iter": 400, "max_cpu_time": 120.0}
-CELL_BUDGET = 11 * 60.0  # s of solving per cell: no K above once it is spent (one core, shared machine)
+SOLVE = {"max_iter": 1500, "max_cpu_time": 600.0}
+SLOWED = 0.7  # for K > 1 also start from the K - 1 optimum at this fraction of its frequency
+CELL_BUDGET = 60 * 60.0  # s of solving per cell: no K above once it is spent (one core, shared machine)
 
 t_start = time.perf_counter()
 
@@ -92,6 +96,40 @@ def phasors_of(rec: dict) -> np.ndarray:
     return np.array([[complex(a, b) for a, b in row] for row in rec["joint_phasors"]])
 
 
+def cmaes_start(folder: str) -> tuple[str, np.ndarray, float]:
+    """(name, joint phasors (1, l), omega) of a CMA-ES gait search's best action, decoded by the gait
+    interface of the env it searched in (swimenv.envs.gait_mode.gait_from_action)."""
+    import gymnasium as gym
+
+    import swimenv  # noqa: F401 - registers the envs
+
+    with open(os.path.join(folder, "result.json")) as fh:
+        res = json.load(fh)
+    env = gym.make(res["env_id"], **res["env_kwargs"])
+    try:
+        ph, w = env.unwrapped.core.gait_of(np.asarray(res["best_action"], dtype=float)[None, :])
+    finally:
+        env.close()
+    return f"CMA-ES gait ({folder})", ph[0], float(w[0])
+
+
+def _solve_k1(posture, cost: str, starts: tuple, cell: str):
+    """The K = 1 optimum: the best admissible KKT point over the one-harmonic starts and the cell's CMA-ES
+    gait (every start's end kept in ``starts``)."""
+    sols = [solve_gait_ipopt(posture, cost, harmonics=1, rules=TaskRules(), starts=starts, **SOLVE)]
+    if cell in CMAES_STARTS:
+        try:
+            sols.append(solve_gait_ipopt(posture, cost, harmonics=1, rules=TaskRules(),
+                                         initial=[cmaes_start(CMAES_STARTS[cell])], **SOLVE))
+        except Exception as exc:  # noqa: BLE001 - a start that finds nothing is recorded by the others
+            log(cell, "CMA-ES start failed:", exc)
+    ok = [x for x in sols if x.converged] or sols
+    best = min(ok, key=lambda x: x.mean_cost)
+    from dataclasses import replace
+
+    return replace(best, starts=tuple(e for x in sols for e in x.starts))
+
+
 def study(cells: list[str], k_max: int) -> None:
     res = load(OUT_JSON)
     res.setdefault("cells", {})
@@ -114,18 +152,30 @@ def study(cells: list[str], k_max: int) -> None:
                 log(cell, f"budget spent ({spent:.0f} s): stop at K = {k - 1}")
                 rows["stopped"] = f"time budget {CELL_BUDGET:.0f} s spent at K = {k - 1}"
                 break
-            if have:
+            if have and "cost" in have[-1] and have[-1]["kkt_residual"] > KKT_TARGET:
+                # an uncertified row (an iteration limit): solve again from its own end, a small barrier
+                prev = have.pop()
+                k = prev["K"]
+                kw = {"initial": [(f"K={k} end ({prev['start']})", phasors_of(prev), prev["omega"])],
+                      "perturbed_starts": 0, "mu_init": 1e-6}
+                log(cell, f"K = {k} again from its uncertified end (KKT {prev['kkt_residual']:.2g})")
+            elif have:
                 prev = have[-1]
-                init = [(f"K={prev['K']} optimum", phasors_of(prev), prev["omega"])]
+                init = [(f"K={prev['K']} optimum", phasors_of(prev), prev["omega"]),
+                        (f"K={prev['K']} optimum slowed x{SLOWED}", phasors_of(prev), SLOWED * prev["omega"])]
                 kw = {"initial": init, "perturbed_starts": n_pert}
             else:
                 kw = {"starts": starts}
             log(cell, "K =", k)
+            t_k = time.perf_counter()
             try:
-                sol = solve_gait_ipopt(posture, cost, harmonics=k, rules=TaskRules(), **kw, **SOLVE)
+                if "starts" in kw:
+                    sol = _solve_k1(posture, cost, kw["starts"], cell)
+                else:
+                    sol = solve_gait_ipopt(posture, cost, harmonics=k, rules=TaskRules(), **kw, **SOLVE)
             except Exception as exc:  # noqa: BLE001 - a failed solve is a result too
                 log(cell, k, "failed:", exc)
-                have.append({"K": k, "error": str(exc)})
+                have.append({"K": k, "error": str(exc), "seconds": time.perf_counter() - t_k})
                 break
             r = record(sol)
             log(cell, k, f"cost {r['cost']:.6g} omega {r['omega']:.4g} KKT {r['kkt_residual']:.2g} "

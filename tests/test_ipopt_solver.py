@@ -131,6 +131,27 @@ def test_independent_simulation_of_the_optimum(request, posture, which):
     assert min_clearance(ch, yl[:, :n]).min() >= TaskRules().clearance_for(posture.body) * (1 - 1e-3)
 
 
+def test_frequency_bounds(posture, k1):
+    """``omega_bounds=(w, w)``: the least-cost gait at a fixed frequency. At w = omega* it is the free
+    optimum; on either side it costs more, by the same second-order amount to O(dw^3) (C(w* +- dw) - C* =
+    C2 dw^2 / 2 +- C3 dw^3 / 6 with C2, C3 the derivatives in w: the two sides agree to about dw / w* = 10 %
+    here), and the bound counts as an active constraint, so each is a certified KKT point."""
+    w0 = k1.omega
+    start = [("K=1 optimum", k1.gait.joint_phasors, w0)]
+    at = solve_gait_ipopt(posture, "power", initial=start, omega_bounds=(w0, w0))
+    assert at.mean_cost == pytest.approx(k1.mean_cost, rel=1e-7) and at.omega == w0
+    rise = []
+    for w in (0.9 * w0, 1.1 * w0):
+        s = solve_gait_ipopt(posture, "power", initial=start, omega_bounds=(w, w))
+        assert s.omega == pytest.approx(w, rel=1e-12)
+        assert s.kkt_residual <= KKT_TARGET and s.admissible_2048.admissible
+        rise.append(s.mean_cost - k1.mean_cost)
+    assert min(rise) > 0
+    assert rise[0] == pytest.approx(rise[1], rel=0.35)
+    with pytest.raises(ValueError, match="omega_bounds"):
+        solve_gait_ipopt(posture, "power", omega_bounds=(30.0, 20.0))
+
+
 def test_bad_input(posture):
     with pytest.raises(ValueError, match="harmonics"):
         solve_gait_ipopt(posture, "power", harmonics=0)

@@ -431,11 +431,12 @@ class _Run:
     inf_pr: float
     mu: float
     seconds: float
+    omega_at_bound: bool = False  # the frequency sits on an ``omega_bounds`` limit (an active constraint)
 
 
 def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, check_points: int, select_margin: float,
                max_iter: int, max_cpu_time: float, tol: float, max_rounds: int = 5, print_level: int = 0,
-               mu_init: float | None = None) -> _Run:
+               mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None) -> _Run:
     """Solve prog from z0 with IPOPT. Rounds: re-select the rows where the solution left the selected
     set behind (cold start from it); then raise the rows' margin by what the gait dips below a rule
     between the instants on the check grid (warm start, same rows), until admissible."""
@@ -449,7 +450,9 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
     lb = np.full(nz, -2 * np.pi)
     ub = np.full(nz, 2 * np.pi)
     lb[-1], ub[-1] = 0.05, 20.0
-    z = np.clip(z, lb + 1e-9, ub - 1e-9)
+    if omega_bounds is not None:  # rad/s -> the programme's scaled frequency (z[-1] = omega / omega_scale)
+        lb[-1], ub[-1] = omega_bounds[0] / prog.omega_scale, omega_bounds[1] / prog.omega_scale
+    z = np.clip(z, lb + 1e-9 * (ub - lb), ub - 1e-9 * (ub - lb))
     has_amp = prog.bound is not None
     total_it, status, inf_du, inf_pr, mu = 0, "not run", np.nan, np.nan, np.nan
     lam_g = lam_x = None
@@ -556,8 +559,9 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
         rows.raise_margin(worst)  # dips between the instants: tighten the rows by what is missing
         reselect = False
     g_final = fg(z)[1]
+    at_bound = omega_bounds is not None and bool(min(abs(z[-1] - lb[-1]), abs(ub[-1] - z[-1])) <= 1e-9 * abs(z[-1]))
     return _Run(prog, rows, z, lam_g, g_final, n_eq, has_amp, status, total_it, rounds, inf_du, inf_pr, mu,
-                time.perf_counter() - t0)
+                time.perf_counter() - t0, at_bound)
 
 
 def _certify(run: _Run) -> tuple[float, float, float, float]:
@@ -577,6 +581,10 @@ def _certify(run: _Run) -> tuple[float, float, float, float]:
     lam_i = run.lam_g[run.n_eq:] if run.lam_g is not None else np.zeros(gi.size)
     compl = float(np.max(np.abs(lam_i * gi))) if gi.size else 0.0
     act = gi <= 1e-6
+    if run.omega_at_bound:  # the frequency bound as one more active row (its sign left free)
+        e = np.zeros((1, z.size))
+        e[0, -1] = 1.0
+        E = np.vstack([E, e])
     A = np.vstack([E, Gi[act]]).T
     lbd = np.concatenate([np.full(E.shape[0], -np.inf), np.zeros(int(act.sum()))])
     res = lsq_linear(A, gf, bounds=(lbd, np.full(lbd.shape, np.inf)), lsq_solver="exact")
@@ -613,7 +621,7 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                      points: int | None = None, constraint_points: int | None = None, check_points: int = 2048,
                      select_margin: float = 0.3, max_iter: int = 600, max_cpu_time: float = 300.0,
                      tol: float = 1e-9, steady_velocity: bool = False, print_level: int = 0,
-                     mu_init: float | None = None) -> IpoptSolution:
+                     mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None) -> IpoptSolution:
     """The least-cost K-harmonic periodic gait under the task's rules, by IPOPT (module docstring).
 
     :param posture: a :class:`~swimenv.model.posture.NominalPosture`.
@@ -639,6 +647,9 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
     :param print_level: IPOPT's print level (0 silent, 5 its iteration log).
     :param mu_init: IPOPT's first barrier parameter (default IPOPT's 0.1); small (1e-6) for a start that is
         already close to the optimum (continuation in the target speed).
+    :param omega_bounds: (low, high) rad/s, 0 < low <= high: the frequency confined to this range (low ==
+        high: the least-cost gait at that frequency; a bound the optimum sits on counts as an active
+        constraint in ``kkt_residual``). None (default): free.
     :raises UnreachableTargetError: no start reaches an admissible point at the target speed.
     """
     from swimenv.gait.solver import _as_bilinear, mirror_map
@@ -655,6 +666,11 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
     target = float(posture.speed if target_speed is None else target_speed)
     if not (np.isfinite(target) and target != 0):
         raise ValueError(f"target_speed must be a finite non-zero speed in m/s, got {target_speed!r}")
+    if omega_bounds is not None:
+        lo, hi = (float(x) for x in omega_bounds)
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
+            raise ValueError(f"omega_bounds must be (low, high) rad/s with 0 < low <= high, got {omega_bounds!r}")
+        omega_bounds = (lo, hi)
     K = int(harmonics)
     if K < 1:
         raise ValueError(f"harmonics must be an integer >= 1, got {harmonics!r}")
@@ -712,7 +728,7 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
             z0 = prog.z_of(prob.join(ph, w))
             run = _ipopt_run(prog, z0, constraint_points=Mc, check_points=check_points, select_margin=select_margin,
                              max_iter=max_iter, max_cpu_time=max_cpu_time, tol=tol, print_level=print_level,
-                             mu_init=mu_init)
+                             mu_init=mu_init, omega_bounds=omega_bounds)
             vals, _, x = prog.evaluate(run.z)
         except PeriodicSolveError:
             ends.append(StartResult(name, np.nan, np.nan, np.nan, np.inf, False, 0, False))

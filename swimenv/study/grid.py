@@ -109,9 +109,13 @@ SPECS = {s.name: s for s in (
     # the entry's learning rate undoes the clone (action sd 0.007) within 16k steps: 5e-6 and a KL stop
     AgentSpec("torque-bc", "bc+ppo-torque", "torque", demos=True, budget="bc_timesteps", dynamics=("nonlinear",),
               hyper=(("learning_rate", 5e-6), ("target_kl", 0.02)), family="expert-helped"),
+    # issue 20: the screening's best lever (benchmarks/rl_screening.py, lever a): servo set points every 20 ms,
+    # gamma 0.96 (0.5 s), gae_lambda 0.8, 16 x 64 decisions a rollout
+    AgentSpec("servo-20ms", "ppo-servo (20 ms)", "servo", budget="servo_timesteps", dynamics=("nonlinear",),
+              env=(("control_dt", 0.02),), hyper=(("gamma", 0.96), ("gae_lambda", 0.8), ("n_steps", 64))),
 )}
 NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "gait-cmaes-refined", "gait-cmaes-paper", "torque-td3-pink",
-              "torque-bc")
+              "torque-bc", "servo-20ms")
 LABEL_TO_AGENT = {s.label: s.name for s in SPECS.values()}
 FAMILIES = ("rl", "search", "expert-helped")
 assert all(s.family in FAMILIES for s in SPECS.values())
