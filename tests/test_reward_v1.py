@@ -284,17 +284,20 @@ def test_v1_episode_return_peaks_on_target(env_id, cell):
 
 
 def test_v1_episode_return_peaks_on_target_on_the_bilinear_body():
-    """The bilinear body (eq. 3) has no K = 1 yardstick under the rules, but its Theorem 1 optimum (the
-    paper's gait, c_ref) scaled in amplitude by sqrt(f) swims at ~f x the target at ~f x c_ref (speed
-    and cost are both quadratic in the stroke): along that family, too, the v1 return peaks on target."""
+    """The bilinear body (eq. 3) has no K = 1 yardstick under the rules without the amplitude bound, but its
+    Theorem 1 optimum (the paper's gait, c_ref) scaled in amplitude by sqrt(f) swims at ~f x the target at
+    ~f x c_ref (speed and cost are both quadratic in the stroke): along that family, too, the v1 return peaks
+    on target. The family's f > 1 gaits exceed the v1 bilinear env's amplitude bound (||theta_hat||^2 = 10 f),
+    so the bound is off here (``amplitude_bound=None``; tests/test_amplitude_rule.py tests the rule)."""
     import gymnasium as gym
 
     import swimenv  # noqa: F401
 
-    env = gym.make("swimenv/Jellyfish-v1", dynamics="bilinear")
+    env = gym.make("swimenv/Jellyfish-v1", dynamics="bilinear", amplitude_bound=None)
     g = env.unwrapped.core.model.gait
     ph = np.asarray(g.theta_phasor) @ env.unwrapped.core.B_a
-    R, v = _episode_means("swimenv/Jellyfish-v1", [(math.sqrt(f) * ph, g.omega) for f in FACTORS], dynamics="bilinear")
+    R, v = _episode_means("swimenv/Jellyfish-v1", [(math.sqrt(f) * ph, g.omega) for f in FACTORS], dynamics="bilinear",
+                          amplitude_bound=None)
     assert int(np.argmax(R)) == FACTORS.index(1.0), R
     np.testing.assert_allclose(v, 0.1 * np.array(FACTORS), rtol=0.03)
 
@@ -327,10 +330,11 @@ def report() -> None:
         R, v = _episode_means(env_id, _curve_gaits(cell))
         print(f"| {env_id}, K = 1 optima ({cell}) | {', '.join('%.3f' % r for r in R)} | "
               f"{', '.join('%.1f' % (x * 1e3) for x in v)} |")
-    env = gym.make("swimenv/Jellyfish-v1", dynamics="bilinear")
+    env = gym.make("swimenv/Jellyfish-v1", dynamics="bilinear", amplitude_bound=None)
     gp = env.unwrapped.core.model.gait
     ph = np.asarray(gp.theta_phasor) @ env.unwrapped.core.B_a
-    R, v = _episode_means("swimenv/Jellyfish-v1", [(math.sqrt(f) * ph, gp.omega) for f in FACTORS], dynamics="bilinear")
+    R, v = _episode_means("swimenv/Jellyfish-v1", [(math.sqrt(f) * ph, gp.omega) for f in FACTORS], dynamics="bilinear",
+                          amplitude_bound=None)
     print(f"| swimenv/Jellyfish-v1 bilinear, the paper's gait x sqrt(f) | {', '.join('%.3f' % r for r in R)} | "
           f"{', '.join('%.1f' % (x * 1e3) for x in v)} |")
     # section 3: the start-up's share of the speed term

@@ -19,7 +19,7 @@ from swimenv.model.body import parse_actuated
 from swimenv.model.contact import TaskRules
 
 __all__ = ["SwimmerConfig", "SwimmerArgumentTypeError", "KWARG_BOUNDS", "DEFAULT_CONTROL_DT", "MAX_RK4_STEP", "ACTION_MODES", "DYNAMICS",
-           "BACKENDS", "numba_available"]
+           "BACKENDS", "numba_available", "PAPER_AMPLITUDE_BOUND"]
 
 # Defaults per action mode, chosen from benchmarks/control_period_study.py (README): a torque held
 # over 1 ms with the expert's feedback refreshed every period holds the optimal gait (2 ms wobbles or
@@ -53,6 +53,11 @@ def default_w_speed(penalty: str, posture: str, cost: str, target_speed: float, 
         return EXACT_W_SPEED.get((posture, cost), DEFAULT_W_SPEED["exact"])
     return DEFAULT_W_SPEED[penalty]
 DYNAMICS = ("nonlinear", "bilinear")
+# the amplitude rule (issue 17 item 4): the paper's ||theta_hat||^2 <= 10 (rad^2), the allowed bounds, and the
+# largest window in control periods (the ring of link angles holds N x window x n_links floats)
+PAPER_AMPLITUDE_BOUND = 10.0
+AMPLITUDE_BOUND_RANGE = (0.0, 1e3)
+MAX_AMPLITUDE_SAMPLES = 100_000
 BACKENDS = ("numba", "numpy")
 
 
@@ -173,6 +178,8 @@ class SwimmerConfig:
     osc_omega_min: float = 5.0
     osc_omega_max: float = 100.0
     osc_tracking: str = "feedforward"
+    amplitude_bound: Any = None
+    amplitude_window: float = 1.0
     backend: str | None = None
 
     def __post_init__(self) -> None:
@@ -295,6 +302,36 @@ class SwimmerConfig:
             if not (math.isfinite(tau) and 1e-4 <= tau <= 1e3):
                 raise ValueError(f"speed_tau must be a time constant in [1e-4, 1e3] s or None, got {_short(tau)}")
             s("speed_tau", tau)
+        # the paper's amplitude bound (TaskRules.amplitude_bound): None, "paper" (10 rad^2 on the bilinear
+        # body, none on the nonlinear one; the -v1 ids' default) or a bound in (0, 1e3] rad^2
+        ab = self.amplitude_bound
+        lo_a, hi_a = AMPLITUDE_BOUND_RANGE
+        ab_msg = (f"amplitude_bound must be None, 'paper' ({PAPER_AMPLITUDE_BOUND:g} rad^2 with dynamics='bilinear', "
+                  f"None with 'nonlinear') or a bound in ({lo_a:g}, {hi_a:g}] rad^2, got {_short(ab)}")
+        if isinstance(ab, str):
+            if ab != "paper":
+                raise ValueError(ab_msg)
+            s("amplitude_bound", PAPER_AMPLITUDE_BOUND if self.dynamics == "bilinear" else None)
+        elif ab is not None:
+            ab_x = real_scalar(ab)
+            if ab_x is None:
+                raise SwimmerArgumentTypeError(ab_msg)
+            if not (math.isfinite(ab_x) and lo_a < ab_x <= hi_a):
+                raise ValueError(ab_msg)
+            s("amplitude_bound", ab_x)
+        aw = self.amplitude_window
+        aw_x = real_scalar(aw)
+        aw_msg = (f"amplitude_window must be a time in [control_dt, episode_seconds] s = [{dt:g}, "
+                  f"{self.episode_seconds:g}] s, at most {MAX_AMPLITUDE_SAMPLES:g} control periods, got {_short(aw)}")
+        if aw_x is None:
+            raise SwimmerArgumentTypeError(aw_msg)
+        if not (math.isfinite(aw_x) and 0 < aw_x <= KWARG_BOUNDS["episode_seconds"][1]):
+            raise ValueError(aw_msg)
+        if self.amplitude_bound is not None and not (
+                dt * (1 - 1e-9) <= aw_x <= self.episode_seconds * (1 + 1e-12) and aw_x / dt <= MAX_AMPLITUDE_SAMPLES):
+            raise ValueError(aw_msg + f" (the amplitude rule is on, amplitude_bound={self.amplitude_bound:g}: a shorter "
+                             "amplitude_window, or amplitude_bound=None)")
+        s("amplitude_window", aw_x)
 
         # the per-stroke gait interface (action_mode="gait", swimenv.envs.gait_mode)
         k = self.gait_harmonics
@@ -367,8 +404,14 @@ class SwimmerConfig:
 
     @property
     def rules(self) -> TaskRules:
-        """The task's shape rules of this env (joint limit, self-contact clearance)."""
-        return TaskRules(joint_limit=min(self.joint_limit, math.pi), contact_clearance=self.contact_clearance)
+        """The task's shape rules of this env (joint limit, self-contact clearance, amplitude bound)."""
+        return TaskRules(joint_limit=min(self.joint_limit, math.pi), contact_clearance=self.contact_clearance,
+                         amplitude_bound=self.amplitude_bound)
+
+    @property
+    def amplitude_steps(self) -> int:
+        """The amplitude rule's window in control periods, ``round(amplitude_window / control_dt)`` (>= 1)."""
+        return max(1, int(round(self.amplitude_window / self.control_dt)))
 
     def model_key(self) -> tuple:
         """The fields that determine the derived model (posture, gait, limits)."""

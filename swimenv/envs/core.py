@@ -79,7 +79,10 @@ def _wrap(a):
 
 
 # ---------------------------------------------------------------------------- the batched core
-_STATE_FIELDS = ("y", "t", "steps", "vbar_last", "vbar_inner", "com0", "prev_u", "prev_u_valid", "diverged", "contact")
+_STATE_FIELDS = ("y", "t", "steps", "vbar_last", "vbar_inner", "com0", "prev_u", "prev_u_valid", "diverged", "contact",
+                 "amp_exceeded")
+_AMPLITUDE_FIELDS = ("amp_ring", "amp_sum", "amp_sumsq", "amplitude")  # only with an amplitude bound
+AMPLITUDE_INFO_KEYS = ("amplitude", "amplitude_exceeded")  # info keys of the amplitude rule (only when it is on)
 
 class SwimmerCore:
     """N swimmers stepped as one batched computation.
@@ -171,6 +174,21 @@ class SwimmerCore:
         self.prev_u_valid = np.zeros(N, dtype=bool)
         self.diverged = np.zeros(N, dtype=bool)
         self.contact = np.zeros(N, dtype=bool)
+        # the amplitude rule (cfg.amplitude_bound, TaskRules.amplitude_bound; docs/reward.md): the boxcar
+        # mean A_t = 2 (mean |vartheta|^2 - |mean vartheta|^2) over the last W = amplitude_steps control-step
+        # samples of vartheta = theta - eta, from a ring of those samples and their running sums (summed
+        # afresh at every turn of the ring, so the running sums never drift), allocated only with a bound:
+        # N x W x n floats, 144 kB a body at the defaults (1 s of 1 ms periods, 18 links)
+        self.amplitude_bound = cfg.amplitude_bound
+        self.amp_exceeded = np.zeros(N, dtype=bool)
+        if self.amplitude_bound is not None:
+            self.amplitude_steps = W = cfg.amplitude_steps
+            self.amp_ring = np.zeros((N, W, n))
+            self.amp_sum = np.zeros((N, n))
+            self.amp_sumsq = np.zeros(N)
+            self.amplitude = np.full(N, np.nan)  # rad^2, NaN until the window is full
+        else:
+            self.amplitude_steps = 0
 
     def __getstate__(self):
         d = self.__dict__.copy()
@@ -179,7 +197,7 @@ class SwimmerCore:
         return d
 
     def __setstate__(self, d):
-        state = {k: d[k] for k in _STATE_FIELDS}
+        state = {k: d[k] for k in _STATE_FIELDS + _AMPLITUDE_FIELDS if k in d}
         self.cfg = d["cfg"]
         self.num_envs = d["num_envs"]
         self._setup()
@@ -209,6 +227,96 @@ class SwimmerCore:
             self.vbar_inner[i] = v
             self.prev_u[i] = 0.0
             self.prev_u_valid[i] = False  # the first step has no torque rate
+            self.amp_exceeded[i] = False
+            if self.amplitude_bound is not None:  # an empty window
+                self.amp_ring[i] = 0.0
+                self.amp_sum[i] = 0.0
+                self.amp_sumsq[i] = 0.0
+                self.amplitude[i] = np.nan
+
+    # ----------------------------------------------------------------- the amplitude rule
+    def ended(self) -> np.ndarray:
+        """(N,) bool: the bodies whose episode a rule has ended (divergence, self-contact, amplitude)."""
+        return self.diverged | self.contact | self.amp_exceeded
+
+    def amplitude_info(self) -> dict:
+        """The amplitude rule's info arrays (N,) (``amplitude`` rad^2, NaN before the window is full;
+        ``amplitude_exceeded``), or an empty dict when the env has no bound."""
+        if self.amplitude_bound is None:
+            return {}
+        return dict(zip(AMPLITUDE_INFO_KEYS, (self.amplitude.copy(), self.amp_exceeded.copy())))
+
+    def _amplitude_step(self, theta: np.ndarray, alive: np.ndarray, check: np.ndarray) -> np.ndarray:
+        """Add the control step's end link angles ``theta`` (N, n) of the ``alive`` bodies (just stepped:
+        ``steps`` counts this sample) to the amplitude window and update ``amplitude``; returns (N,) bool,
+        the bodies among ``check`` whose full window (``steps >= amplitude_steps``) exceeds the bound
+        (they are marked ``amp_exceeded``)."""
+        W = self.amplitude_steps
+        steps = self.steps
+        bound = self.amplitude_bound
+        if self.num_envs == 1:  # the single env: 1-d dot products (its step pays per numpy call)
+            if not alive[0]:
+                return np.zeros(1, dtype=bool)
+            cnt = int(steps[0])
+            p = (cnt - 1) % W
+            x = theta[0] - self.eta
+            slot = self.amp_ring[0, p]  # views
+            s1 = self.amp_sum[0]
+            s1 += x
+            s1 -= slot
+            self.amp_sumsq[0] += float(x @ x) - float(slot @ slot)
+            slot[...] = x
+            if p == W - 1:  # a whole turn of the ring: the sums afresh
+                self._amplitude_resum(slice(None))
+            if cnt < W:
+                return np.zeros(1, dtype=bool)
+            a = 2.0 * (float(self.amp_sumsq[0]) / W - float(s1 @ s1) / (W * W))
+            self.amplitude[0] = a
+            over = np.array([bool(check[0]) and a > bound])
+            self.amp_exceeded |= over
+            return over
+        if alive.all() and steps.min() == steps.max():  # a vector env's bodies in step: one slot of the ring
+            cnt = int(steps[0])
+            p = (cnt - 1) % W
+            x = theta - self.eta
+            slot = self.amp_ring[:, p]  # a view
+            self.amp_sum += x - slot
+            self.amp_sumsq += (x * x).sum(axis=1) - (slot * slot).sum(axis=1)
+            slot[...] = x
+            if p == W - 1:
+                self._amplitude_resum(slice(None))
+            if cnt < W:
+                return np.zeros(self.num_envs, dtype=bool)
+            mean = self.amp_sum / W
+            self.amplitude[:] = 2.0 * (self.amp_sumsq / W - (mean * mean).sum(axis=1))
+            over = check & (self.amplitude > bound)
+            self.amp_exceeded |= over
+            return over
+        rows = np.flatnonzero(alive)
+        if rows.size:
+            x = theta[rows] - self.eta
+            cnt = self.steps[rows]
+            pos = (cnt - 1) % W
+            old = self.amp_ring[rows, pos]  # zeros while the window fills
+            self.amp_ring[rows, pos] = x
+            self.amp_sum[rows] += x - old
+            self.amp_sumsq[rows] += np.einsum("ij,ij->i", x, x) - np.einsum("ij,ij->i", old, old)
+            turned = rows[pos == W - 1]
+            if turned.size:  # a whole turn of the ring: the sums afresh
+                self._amplitude_resum(turned)
+            mean = self.amp_sum[rows] / W
+            a = 2.0 * (self.amp_sumsq[rows] / W - np.einsum("ij,ij->i", mean, mean))
+            self.amplitude[rows] = np.where(cnt >= W, a, np.nan)
+        with np.errstate(invalid="ignore"):
+            over = check & (self.amplitude > bound)  # NaN (window not full) compares False
+        self.amp_exceeded |= over
+        return over
+
+    def _amplitude_resum(self, rows) -> None:
+        """The running sums of the bodies ``rows`` summed afresh from their ring (no drift)."""
+        ring = self.amp_ring[rows]
+        self.amp_sum[rows] = ring.sum(axis=1)
+        self.amp_sumsq[rows] = np.einsum("iwj,iwj->i", ring, ring)
 
     # ----------------------------------------------------------------- dynamics
     def _deriv(self, y: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -457,6 +565,8 @@ class SwimmerCore:
         dt = self.dt
         y0 = self.y
         dead = self.diverged | self.contact
+        if self.amplitude_bound is not None:
+            dead = dead | self.amp_exceeded
         alive = ~dead if active is None else (active & ~dead)
         # the substep loop: RK4 with the servo at every stage, the stage-weighted integrals, the
         # divergence guard (compiled: swimenv.model.compiled.control_step; numpy: _substeps_numpy)
@@ -479,6 +589,15 @@ class SwimmerCore:
         else:
             contact_now, v_step, vbar, dist, heading = self._finish_numpy(y0, y, alive, div_now)
             r, terminated, truncated = self._reward_numpy(vbar, cost_rate, div_now, contact_now)
+        if self.amplitude_bound is not None:
+            # the amplitude rule, after both backends' bookkeeping: a window mean above the bound ends the
+            # episode like a self-contact (the same penalty: -reward_floor x the steps left, this one included)
+            amp_now = self._amplitude_step(y[:, :self.n], alive, alive & ~div_now)
+            if amp_now.any():
+                remaining = self.max_steps - self.steps + 1
+                r = np.where(amp_now, -self.cfg.reward_floor * remaining, r)
+                terminated = terminated | amp_now
+                truncated = truncated & ~terminated
         if not math.isfinite(np.add.reduce(cost_rate)):  # a NaN or inf entry (cheaper than isfinite().all())
             cost_rate = np.where(np.isfinite(cost_rate), cost_rate, np.nan)
         info = {
@@ -493,6 +612,8 @@ class SwimmerCore:
             "self_contact": self.contact.copy(),
             "time": self.t.copy(),
         }
+        if self.amplitude_bound is not None:
+            info.update(self.amplitude_info())
         return {"reward": r, "terminated": terminated, "truncated": truncated, "vbar": vbar, "info": info}
 
     # ----------------------------------------------------------------- observation

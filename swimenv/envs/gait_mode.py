@@ -195,7 +195,7 @@ class GaitModeCore:
         phi_hat, omega = self.gait_of(action)
         steps = np.maximum(1, np.rint(2 * np.pi / omega / dt)).astype(np.int64)
         live = np.ones(N, dtype=bool) if active is None else np.asarray(active, dtype=bool).copy()
-        live &= ~(inner.diverged | inner.contact)
+        live &= ~inner.ended()  # divergence, self-contact, the amplitude rule
         ramp_T = np.where(self.ramp_pending & live, steps * dt, 0.0)
         self.ramp_pending &= ~live
         reward = np.zeros(N)
@@ -228,8 +228,8 @@ class GaitModeCore:
             n = inner.n
             last_info = {"distance": (inner.y[:, 2 * n:2 * n + 2] - inner.com0) @ inner.direction,
                          "heading": inner.heading(), "diverged": inner.diverged.copy(),
-                         "self_contact": inner.contact.copy(), "time": inner.t.copy()}
-        for k in ("distance", "heading", "diverged", "self_contact", "time"):
+                         "self_contact": inner.contact.copy(), "time": inner.t.copy(), **inner.amplitude_info()}
+        for k in ("distance", "heading", "diverged", "self_contact", "time", *inner.amplitude_info()):
             info[k] = last_info[k]
         info["steps"] = taken.astype(float)
         info["omega"] = omega

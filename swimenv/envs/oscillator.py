@@ -291,7 +291,7 @@ class OscillatorModeCore:
         periods of :data:`TRACK_DT`."""
         inner, N = self.inner, self.num_envs
         live = np.ones(N, dtype=bool) if active is None else np.asarray(active, dtype=bool).copy()
-        live &= ~(inner.diverged | inner.contact)
+        live &= ~inner.ended()  # divergence, self-contact, the amplitude rule
         A, delta, omega = oscillator_from_action(action, self.spec)
         self.A = np.where(live[:, None], A, self.A)
         self.delta = np.where(live[:, None], delta, self.delta)
@@ -326,8 +326,8 @@ class OscillatorModeCore:
             n = inner.n
             last_info = {"distance": (inner.y[:, 2 * n:2 * n + 2] - inner.com0) @ inner.direction,
                          "heading": inner.heading(), "diverged": inner.diverged.copy(),
-                         "self_contact": inner.contact.copy(), "time": inner.t.copy()}
-        for k in ("distance", "heading", "diverged", "self_contact", "time"):
+                         "self_contact": inner.contact.copy(), "time": inner.t.copy(), **inner.amplitude_info()}
+        for k in ("distance", "heading", "diverged", "self_contact", "time", *inner.amplitude_info()):
             info[k] = last_info[k]
         info["omega"] = self.omega.copy()
         info["phase"] = self.psi.copy()

@@ -290,7 +290,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     ``power`` (mean net joint power theta_dot^T B_a u, W), ``positive_power`` (joint work counted
     without regeneration, sum_j max(phi_dot_j u_j, 0), W), ``distance`` (displacement along the
     target direction since the reset, m), ``heading`` (rad), ``diverged`` (bool), ``self_contact``
-    (bool), ``time`` (s).
+    (bool), ``time`` (s); with an ``amplitude_bound``, ``amplitude`` (rad^2, NaN until the window is full)
+    and ``amplitude_exceeded`` (bool).
 
     ## Starting State
 
@@ -311,7 +312,17 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
        the body would pass through itself. The same rule, in both dynamics (the bilinear state is
        the same link angles), constrains the nonlinear gait optimiser
        (:class:`swimenv.model.contact.TaskRules` defines both rules once).
-    3. Truncation: ``episode_seconds`` (2 s, ~12 periods of the power gait) of simulated time.
+    3. Termination (``info["amplitude_exceeded"] = True``), with the same penalty, only with an
+       ``amplitude_bound`` (the -v1 bilinear env's default, the paper's ||theta_hat||^2 <= 10 rad^2): the
+       stroke's amplitude A_t = 2 (mean |vartheta|^2 - |mean vartheta|^2) (rad^2), the boxcar mean over the
+       control-step samples of vartheta = theta - eta of the last ``amplitude_window`` seconds (1 s;
+       ``round(amplitude_window / control_dt)`` samples; the whole body's rotation counts), exceeds the bound.
+       It is checked once the window is full (t >= ``amplitude_window``); for a harmonic gait over whole
+       periods it is ||theta_hat||^2 exactly, otherwise it ripples by up to ||theta_hat||^2 (|D(2 w)| +
+       2 |D(w)|^2), D the window's Dirichlet kernel (2.7 % at 40 rad/s; the paper's power gait ripples
+       -0.4 % ... +0.05 %, so a gait exactly on the bound is ended: keep a margin). ``info["amplitude"]`` is
+       A_t (NaN before the window is full). The same bound constrains the gait optimisers (docs/reward.md).
+    4. Truncation: ``episode_seconds`` (2 s, ~12 periods of the power gait) of simulated time.
 
     After an episode has ended (terminated or truncated), ``step()`` raises ``RuntimeError``
     until ``reset()`` is called, as it does before the first ``reset()`` (Gymnasium leaves
@@ -347,6 +358,8 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `servo_kp`, `servo_kd`, `servo_margin` | float | 3e-5, 9e-8, 2 | servo gains and set-point range margin |
     | `joint_limit`, `max_rate`, `max_speed` | float | 0.9 pi, 500, 1 | divergence limits |
     | `contact_clearance` | float       | `None`        | self-contact rule (m): smallest distance of non-adjacent links; None = half a link length, 0 = off |
+    | `amplitude_bound` | float / str   | `None` (v1: `"paper"`) | amplitude rule (rad^2): the windowed 2 mean \|vartheta - mean vartheta\|^2 may not exceed it (the paper's \|\|theta_hat\|\|^2 <= 10); `"paper"` = 10 with `dynamics="bilinear"`, None (no rule) with `"nonlinear"` |
+    | `amplitude_window` | float        | `1.0`         | the amplitude rule's boxcar window (s), checked once it is full |
     | `speed_tau`       | float         | `None`        | time constant of the reward's speed average (s); None = `speed_tau_periods` nominal gait periods (v1: 1 s) |
     | `speed_tau_periods` | float       | `6`           | the average's mean delay in nominal gait periods when `speed_tau` is None, in [1e-2, 1e3] |
     | `speed_penalty`   | str           | `"quadratic"` | `"quadratic"` (v0) or `"exact"` (v1): see Rewards; `w_speed` None = 50 / 3 mu |
@@ -384,13 +397,16 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
     | `contact_clearance` | None or [0, 1] m | `speed_tau` | None or [1e-4, 1e3] s |
     | `gait_harmonics` | int in [1, 8] | `gait_amplitude` | None or (0, 2 pi] rad |
     | `gait_omega_range` | (1, 100] | `gait_center` | "zero", "paper" |
+    | `amplitude_bound` | None, "paper", (0, 1e3] rad^2 | `amplitude_window` | (0, 1e4] s; with a bound [control_dt, episode_seconds], <= 1e5 control periods |
     | `num_envs` (vector env) | int in [1, 65536] | `backend` | None, "numba", "numpy" |
 
     The largest sizes stay within memory and minutes: ``make`` + ``reset`` with ``n_links = 100``
     take 3.4 s of CPU (the gait solve; 6.8 s wall on a loaded 2-core machine) and a step milliseconds;
     the first env of a fresh install compiles the numba kernels once for every size (~20 s of CPU, at
     its first step; later processes load them from ``__pycache__``). ``num_envs = 65536`` bodies of
-    100 links hold 1.0 GB and step (torque) in ~12 s on one core (``benchmarks/bench_env.py``). ``num_envs`` is bounded in the native vector
+    100 links hold 1.0 GB and step (torque) in ~12 s on one core (``benchmarks/bench_env.py``); the amplitude
+    rule adds a ring of ``amplitude_window / control_dt`` x ``n_links`` floats a body (144 kB at the defaults: 9.4 GB
+    for 65536 bodies) and ~24 us to the single env's step (50 -> 74 us). ``num_envs`` is bounded in the native vector
     env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``, the default for these ids);
     Gymnasium's ``"sync"`` / ``"async"`` modes build one single env per sub-env themselves.
 
@@ -431,6 +447,9 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
       t = 0 on the 6-period average it would be 9.9%). Along the
       optimal cost-speed curve at 0.9 ... 1.1 x the target the mean reward peaks on target in every
       cell (tests/test_reward_v1.py, docs/reward.md). The observation, actions and dynamics are v0's.
+      The bilinear body carries the paper's amplitude bound by default (``amplitude_bound="paper"``: 10 rad^2
+      with ``dynamics="bilinear"``, none with ``"nonlinear"``; issue 17 item 4): eq. (3)'s cost has no
+      minimiser at the target without it, with it the bilinear env's least-cost gait exists (``expert-optimal``).
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 50}
@@ -483,6 +502,7 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
         info = {"cost_rate": 0.0, "v_x": float(v[0]), "v_y": float(v[1]), "power": 0.0, "positive_power": 0.0,
                 "distance": 0.0, "heading": float(c.heading()[0]), "diverged": False, "self_contact": False,
                 "time": 0.0}
+        info.update(_scalar_info(c.amplitude_info(), 0))  # the amplitude rule's keys (when it is on)
         if hasattr(c, "reset_info_extra"):  # gait mode's keys
             info.update({k: float(x[0]) for k, x in c.reset_info_extra().items()})
         return info

@@ -147,7 +147,7 @@ class SwimmerVectorEnv(CoreProperties, VectorEnv):
         info = {"cost_rate": z, "v_x": v[:, 0].copy(), "v_y": v[:, 1].copy(), "power": z.copy(),
                 "positive_power": z.copy(), "distance": (c.y[:, 2 * n:2 * n + 2] - c.com0) @ c.direction,
                 "heading": c.heading(), "diverged": c.diverged.copy(), "self_contact": c.contact.copy(),
-                "time": c.t.copy()}
+                "time": c.t.copy(), **c.amplitude_info()}
         info.update(c.reset_info_extra() if hasattr(c, "reset_info_extra") else {})  # gait mode's keys
         return self._with_masks(info)
 

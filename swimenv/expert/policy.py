@@ -21,7 +21,8 @@ the link angles from the joint angles and the heading) and keeps its own clock, 
 
 The *optimal* expert (``gait="optimal"``) tracks instead the least-cost periodic gait of the env's own
 dynamics under the env's own rules (:func:`swimenv.gait.nonlinear.solve_nonlinear_gait`: eq. (1) on
-the nonlinear env, eq. (3) on the bilinear one; the env's ``joint_limit`` and ``contact_clearance``):
+the nonlinear env, eq. (3) on the bilinear one; the env's ``joint_limit``, ``contact_clearance`` and
+``amplitude_bound``, the last of which gives eq. (3) its least-cost gait: the -v1 bilinear env's 10 rad^2):
 theta*(t) = eta + s(t) (theta_opt(t) - eta), the K-harmonic joint angles with the periodic rotation
 of the whole body. Its feedforward is the inverse dynamics along theta* shifted to the measured
 heading, at the measured velocity (the nonlinear model is rotation invariant, so this is the
@@ -52,6 +53,11 @@ DEFAULT_KD = 9e-8  # N m s / rad
 # (experiments/nonlinear_optimum.py), so one start keeps the expert's set-up short
 EXPERT_OPTIMAL_STARTS = ("frequency-scaled",)
 OPTIMAL_MARGIN = 0.05  # the expert's safety margin on the rules (optimal_gait_of), rad and relative
+# its relative margin on the amplitude bound (the -v1 bilinear env's 10 rad^2): on the bilinear Jellyfish the
+# windowed amplitude of the tracked gait rises at most 0.2 % above the gait's (window ripple and tracking; measured
+# for power, bending rate, torque rate, tests/test_amplitude_rule.py), while the optimum's cost grows fast as the
+# bound shrinks (power: +1.1 % at 1 %, +5.5 % at 5 %; torque rate: +4 % and +24 %, SLSQP not converged)
+OPTIMAL_AMPLITUDE_MARGIN = 0.01
 STEER_TAU = 0.25  # s, time constant of the optimal expert's heading loop
 STEER_RATE = 0.3  # rad/s, largest turning rate it commands
 STEER_SHARE = 0.03  # largest phasor change of the heading loop, relative to the stroke
@@ -75,11 +81,14 @@ def _turning_direction(gait, core) -> np.ndarray | None:
     return (d[:Kl] + 1j * d[Kl:]).reshape(gait.harmonics, prob.l)
 
 
-def optimal_gait_of(core, margin: float = 0.0, solver: str = "slsqp", **kwargs):
+def optimal_gait_of(core, margin: float = 0.0, solver: str = "slsqp", amplitude_margin: float | None = None,
+                    **kwargs):
     """The least-cost periodic gait of an env core's dynamics, cost, target speed and rules (cached).
 
     :param core: a :class:`~swimenv.envs.core.SwimmerCore`.
-    :param margin: tighten the rules by this much: joint limit - margin (rad), clearance x (1 + margin).
+    :param margin: tighten the rules by this much: joint limit - margin (rad), clearance x (1 + margin),
+        amplitude bound (the env's ``amplitude_bound``, if any) x (1 - amplitude_margin).
+    :param amplitude_margin: the relative margin on the amplitude bound; None (default): ``margin``.
     :param solver: ``"slsqp"`` (:func:`~swimenv.gait.nonlinear.solve_nonlinear_gait`) or ``"ipopt"``
         (:func:`~swimenv.gait.ipopt_solver.solve_gait_ipopt`, which reaches its KKT point for K > 1 too; its
         ``initial`` gaits, e.g. the committed optimum of ``experiments/results/convergence_in_k.json``,
@@ -95,12 +104,19 @@ def optimal_gait_of(core, margin: float = 0.0, solver: str = "slsqp", **kwargs):
     if rules is None:
         rules = TaskRules(joint_limit=min(float(cfg.joint_limit), float(np.pi)),
                           contact_clearance=getattr(cfg, "contact_clearance", None))
-    if margin:
+    am = margin if amplitude_margin is None else float(amplitude_margin)
+    if not (np.isfinite(am) and 0.0 <= am < 1.0):
+        raise ValueError(f"amplitude_margin must be in [0, 1), got {amplitude_margin!r}")
+    if margin or am:
         # the optimum sits on the clearance rule; tracking it with a PD leaves errors of ~1e-3 rad, so
         # the expert's gait keeps a small margin or the env's self-contact rule would end its episode
         body = core.model.posture.body
+        # (and the amplitude bound x (1 - margin): the env checks it on a boxcar window that is rarely a whole
+        # number of periods, where a gait on the bound ripples above it by ~1/(omega window), docs/reward.md)
+        bound = rules.amplitude_bound
         rules = dataclasses.replace(rules, joint_limit=rules.joint_limit - margin,
-                                    contact_clearance=rules.clearance_for(body) * (1.0 + margin))
+                                    contact_clearance=rules.clearance_for(body) * (1.0 + margin),
+                                    amplitude_bound=None if bound is None else bound * (1.0 - am))
     if solver == "ipopt":
         key = (id(core.model.posture), cfg.cost, cfg.target_speed, cfg.dynamics, rules,
                repr(sorted((k, repr(v)) for k, v in kwargs.items())))
@@ -265,7 +281,8 @@ class ExpertPolicy:
                     scale, self.reached_target = exc.best_scale, False
         self.scale = float(scale)
         if self.gait == "optimal":
-            self.optimal = optimal_gait_of(core, **{"margin": OPTIMAL_MARGIN, **(optimal_kwargs or {})})
+            self.optimal = optimal_gait_of(core, **{"margin": OPTIMAL_MARGIN, "amplitude_margin": OPTIMAL_AMPLITUDE_MARGIN,
+                                                    **(optimal_kwargs or {})})
             self.ref = OptimalGaitReference(self.optimal, float(ramp_periods))
             self.reached_target = True
             self._turn = _turning_direction(self.optimal, core) if self.cfg.dynamics == "nonlinear" else None

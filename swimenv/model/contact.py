@@ -33,7 +33,7 @@ from swimenv.model.body import BodyParams
 from swimenv.model.chain import Chain
 
 __all__ = ["TaskRules", "SegmentDistances", "DEFAULT_JOINT_LIMIT", "default_contact_clearance",
-           "non_adjacent_pairs", "segment_distances", "min_clearance", "max_joint_angle"]
+           "non_adjacent_pairs", "segment_distances", "min_clearance", "max_joint_angle", "shape_amplitude"]
 
 DEFAULT_JOINT_LIMIT = 0.9 * math.pi  # rad: the env's divergence limit on |phi_j|
 
@@ -53,8 +53,9 @@ class TaskRules:
     :param amplitude_bound: optional, the paper's amplitude bound ||theta_hat||^2 <= A (rad^2), > 0:
         the period mean of the squared link-angle deflection, 2 mean_t |vartheta(t) - mean_t vartheta|^2
         with vartheta = theta - eta (rotation of the whole body included; = sum_k |vartheta_hat_k|^2,
-        ||theta_hat||^2 for one harmonic). A rule on a whole period, not on an instant: an env checks
-        it on the running mean over the last period. ``None`` (default): no bound.
+        ||theta_hat||^2 for one harmonic; :func:`shape_amplitude`). A rule on a whole period, not on an
+        instant: the env checks it on the boxcar mean over its last ``amplitude_window`` seconds
+        (``swimenv.envs.core``). ``None`` (default): no bound.
     """
 
     joint_limit: float = DEFAULT_JOINT_LIMIT
@@ -168,3 +169,19 @@ def max_joint_angle(chain: Chain, theta) -> np.ndarray:
     """The largest |phi_j| = |theta_j - theta_{j+1}| of each shape, (N,) in rad."""
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
     return np.abs(theta @ chain.B).max(axis=1)
+
+
+def shape_amplitude(vartheta) -> np.ndarray:
+    """The amplitude rule's measure of samples ``vartheta`` (..., T, n) (link angles minus eta, rad):
+    ``2 mean_t |vartheta - mean_t vartheta|^2`` = ``2 (mean_t |vartheta|^2 - |mean_t vartheta|^2)``, (...,) in rad^2.
+
+    For vartheta(t) = Re[theta_hat e^{i w t}] sampled evenly over whole periods (more than two samples
+    a period) it is ``||theta_hat||^2`` exactly; over a window of W samples dt apart that is not a whole
+    number of periods it differs by at most ``||theta_hat||^2 (|D(2 w)| + 2 |D(w)|^2)``, with
+    ``|D(x)| = |sin(W x dt / 2) / (W sin(x dt / 2))|`` the window's Dirichlet kernel (<= 2 / (x W dt) roughly):
+    with |vartheta|^2 = ||theta_hat||^2 / 2 + Re[theta_hat^T theta_hat e^{2 i w t}] / 2, the window mean of the
+    second term is at most ||theta_hat||^2 |D(2 w)| / 2, and |mean_t vartheta|^2 <= ||theta_hat||^2 |D(w)|^2.
+    """
+    x = np.asarray(vartheta, dtype=float)
+    d = x - x.mean(axis=-2, keepdims=True)
+    return 2.0 * np.mean(np.sum(d * d, axis=-1), axis=-1)
