@@ -384,3 +384,15 @@ def test_optimal_expert_swims_the_v1_bilinear_episode(cost):
     assert v == pytest.approx(-0.1, rel=0.02)
     assert c == pytest.approx(g.mean_cost, rel=0.01)
     print(f"{cost}: v {v * 1e3:.3f} mm/s, cost {c:.6g} (gait {g.mean_cost:.6g}, omega {g.omega:.3f}), A max {np.nanmax(amp):.4f}")
+
+
+def test_evaluation_counts_amplitude_terminations():
+    """swimenv.rl.evaluate counts an episode ended by the amplitude rule as terminated (not a success): the
+    paper's gait (||theta_hat||^2 = 10) against a bound of 1 rad^2 ends every episode once the 1 s window
+    is full."""
+    from swimenv.rl.evaluate import evaluate_policy_spec
+
+    ev = evaluate_policy_spec("expert", "swimenv/Jellyfish-v1", episodes=1, seed=1000,
+                              env_overrides={"dynamics": "bilinear", "amplitude_bound": 1.0, "episode_seconds": 2.0})
+    assert ev["amplitude_exceeded_rate"] == 1.0 and ev["terminated_rate"] == 1.0
+    assert ev["self_contact_rate"] == 0.0 and ev["diverged_rate"] == 0.0 and ev["success_rate"] == 0.0

@@ -195,6 +195,7 @@ def callback_classes():
                 tr["phi"] = np.asarray(b["phi"]).reshape(-1, self.n_joints)
                 tr["diverged"] = bool(info.get("diverged", False))
                 tr["self_contact"] = bool(info.get("self_contact", False))
+                tr["amplitude_exceeded"] = bool(info.get("amplitude_exceeded", False))
                 if "action" in tr:
                     tr["phasor"] = gait_phasors(core_of_venv(self.eval_env), tr.pop("action"))
                 self._eps.append(episode_metrics(tr, self.dt, self.target_speed, self.transient))

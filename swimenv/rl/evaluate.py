@@ -29,7 +29,8 @@ key                    meaning (SI units)
 Each has a ``*_sd`` twin (population sd over episodes; for ``joint_amplitudes`` a list). Extra
 keys: ``joint_phases`` (rad, relative to the joint of largest amplitude, unwrapped along the
 body), ``net_power`` (mean joint power of Table I, W), ``diverged_rate``, ``self_contact_rate``
-(episodes ended by the env's self-contact rule), ``terminated_rate`` (by either), ``episode_reward``,
+(episodes ended by the env's self-contact rule), ``amplitude_exceeded_rate`` (by the amplitude rule of an
+env with an ``amplitude_bound``), ``terminated_rate`` (by any of the three), ``episode_reward``,
 ``episodes``, ``transient``, ``window``, ``target_speed``, ``env_id``, ``env_kwargs``, ``policy``,
 ``control_dt`` and ``rk4_step`` (the integrator step the metrics were measured with, s).
 Episodes that end (diverge or touch themselves) before the end of the transient contribute NaN
@@ -140,6 +141,7 @@ class EpisodeMetrics:
     episode_reward: float
     length: float
     self_contact: bool = False
+    amplitude_exceeded: bool = False
 
 
 def episode_metrics(trace: dict, dt: float, target_speed: float, transient: float = TRANSIENT_SECONDS) -> EpisodeMetrics:
@@ -154,12 +156,13 @@ def episode_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     k0 = int(round(transient / dt))
     diverged = bool(trace.get("diverged", False))
     contact = bool(trace.get("self_contact", False))
+    amp_x = bool(trace.get("amplitude_exceeded", False))
     J = np.asarray(trace["phi"]).shape[1]
     reward = float(np.sum(trace["reward"]))
     if T - k0 < 2:
         nan = float("nan")
         return EpisodeMetrics(nan, nan, nan, nan, nan, False, nan, np.full(J, np.nan), np.full(J, np.nan),
-                              nan, nan, diverged, reward, T * dt, contact)
+                              nan, nan, diverged, reward, T * dt, contact, amp_x)
     sl = slice(k0, T)
     mc = float(np.mean(trace["cost_rate"][sl]))
     vx = float(np.mean(trace["v_x"][sl]))
@@ -167,13 +170,13 @@ def episode_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     hd = np.unwrap(np.asarray(trace["heading"][sl], dtype=float))
     drift = float((hd[-1] - hd[0]) / ((T - k0 - 1) * dt))
     cot = mc / abs(vx) if vx != 0 else float("inf")
-    ok = (not diverged) and (not contact) and abs(vx - target_speed) <= SUCCESS_TOLERANCE * abs(target_speed)
+    ok = not (diverged or contact or amp_x) and abs(vx - target_speed) <= SUCCESS_TOLERANCE * abs(target_speed)
     w, ph = gait_spectrum(np.asarray(trace["phi"])[sl], dt)
     amp = np.abs(ph)
     phase = _relative_phases(ph) if np.all(np.isfinite(ph)) else np.full(J, np.nan)
     return EpisodeMetrics(mc, vx, abs(vy), drift, cot, bool(ok), w, amp, phase,
                           float(np.mean(trace["positive_power"][sl])), float(np.mean(trace["power"][sl])),
-                          diverged, reward, T * dt, contact)
+                          diverged, reward, T * dt, contact, amp_x)
 
 
 def _relative_phases(ph: np.ndarray) -> np.ndarray:
@@ -194,6 +197,7 @@ def _stroke_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     T = len(w)
     diverged = bool(trace.get("diverged", False))
     contact = bool(trace.get("self_contact", False))
+    amp_x = bool(trace.get("amplitude_exceeded", False))
     J = np.asarray(trace["phi"]).shape[1]
     reward = float(np.sum(trace["reward"]))
     t_end = np.cumsum(w) * dt
@@ -202,7 +206,7 @@ def _stroke_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     nan = float("nan")
     if sel.sum() < 2:
         return EpisodeMetrics(nan, nan, nan, nan, nan, False, nan, np.full(J, np.nan), np.full(J, np.nan),
-                              nan, nan, diverged, reward, length, contact)
+                              nan, nan, diverged, reward, length, contact, amp_x)
     ww = w[sel] / w[sel].sum()
 
     def mean(key):
@@ -215,7 +219,7 @@ def _stroke_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     span = float(w[sel].sum() * dt)
     drift = float((hd[sel][-1] - h0) / span)
     cot = mc / abs(vx) if vx != 0 else float("inf")
-    ok = (not diverged) and (not contact) and abs(vx - target_speed) <= SUCCESS_TOLERANCE * abs(target_speed)
+    ok = not (diverged or contact or amp_x) and abs(vx - target_speed) <= SUCCESS_TOLERANCE * abs(target_speed)
     omega = mean("omega") if "omega" in trace else nan
     if trace.get("phasor") is not None:
         ph = np.asarray(trace["phasor"])[sel].T @ ww
@@ -223,7 +227,7 @@ def _stroke_metrics(trace: dict, dt: float, target_speed: float, transient: floa
     else:
         amp, phase = np.full(J, np.nan), np.full(J, np.nan)
     return EpisodeMetrics(mc, vx, abs(vy), drift, cot, bool(ok), omega, amp, phase, mean("positive_power"),
-                          mean("power"), diverged, reward, length, contact)
+                          mean("power"), diverged, reward, length, contact, amp_x)
 
 
 def gait_phasors(core, actions) -> np.ndarray:
@@ -265,7 +269,10 @@ def summarize(episodes: list[EpisodeMetrics]) -> dict:
     # episodes ended by self-contact (the env's second termination rule), and by either
     c = np.array([float(e.self_contact) for e in episodes])
     out["self_contact_rate"] = float(c.mean())
-    out["terminated_rate"] = float(np.mean([float(e.diverged or e.self_contact) for e in episodes]))
+    # episodes ended by the amplitude rule (only envs with an amplitude_bound)
+    out["amplitude_exceeded_rate"] = float(np.mean([float(e.amplitude_exceeded) for e in episodes]))
+    out["terminated_rate"] = float(np.mean([float(e.diverged or e.self_contact or e.amplitude_exceeded)
+                                            for e in episodes]))
     out["episodes"] = len(episodes)
     return out
 
@@ -293,6 +300,7 @@ class _Recorder:
         self.done = np.zeros(n, dtype=bool)
         self.diverged = np.zeros(n, dtype=bool)
         self.contact = np.zeros(n, dtype=bool)
+        self.amplitude = np.zeros(n, dtype=bool)
 
     def add(self, raw_obs_before: np.ndarray, rewards, dones, infos, actions=None) -> None:
         for i in range(self.n):
@@ -318,6 +326,7 @@ class _Recorder:
                 self.done[i] = True
                 self.diverged[i] = bool(info.get("diverged", False))
                 self.contact[i] = bool(info.get("self_contact", False))
+                self.amplitude[i] = bool(info.get("amplitude_exceeded", False))
 
     def traces(self) -> list[dict]:
         out = []
@@ -329,6 +338,7 @@ class _Recorder:
                 tr["action"] = np.asarray(b["action"]) if b["action"] else None
             tr["diverged"] = bool(self.diverged[i])
             tr["self_contact"] = bool(self.contact[i])
+            tr["amplitude_exceeded"] = bool(self.amplitude[i])
             out.append(tr)
         return out
 
