@@ -3,7 +3,8 @@ cost-speed curve C*(v) and the speed constraint's multiplier.
 
 Cells (18 links, target v_x = -0.1 m/s, the env's rules: |phi_j| <= 0.9 pi, non-adjacent links >= half
 a link length apart): nonlinear Jellyfish (U posture) power, bending rate, torque rate; nonlinear Leech
-(straight chain) power. For each cell, K = 1 (one-harmonic starts) and then continuation in K (the
+(straight chain) power; and the bilinear Jellyfish (eq. 3) power under the paper's bound ||theta_hat||^2 <= 10
+as well (:data:`CELL_BODY`). For each cell, K = 1 (one-harmonic starts) and then continuation in K (the
 K - 1 optimum as the start, plus perturbed starts where asked), up to K = 8 or until the gain K -> K + 1
 falls below 1 %. Every optimum: IPOPT's final scaled dual infeasibility, the complementarity, the KKT
 residual (relative projected gradient) and the admissibility on 400 and 2048 instants a period.
@@ -41,7 +42,20 @@ CELLS = {  # cell: (posture, cost, one-harmonic starts, perturbed starts per K >
     "Jellyfish/bending_rate": ("u", "bending_rate", ("frequency-scaled", "large-slow", "asymmetric", "amplitude"), 1),
     "Jellyfish/torque_rate": ("u", "torque_rate", ("frequency-scaled", "large-slow", "asymmetric"), 1),
     "Leech/power": ("straight", "power", ("frequency-scaled",), 0),
+    "Jellyfish/power/bilinear": ("u", "power", ("frequency-scaled",), 0),
 }
+# cells on another body than the nonlinear one, or under other rules than TaskRules(): (dynamics, amplitude
+# bound in rad^2). The bilinear body's task is the paper's (issue 17 item 4): the env's rules plus
+# ||theta_hat||^2 <= 10 (the -v1 envs' amplitude_bound="paper"), without which eq. (3)'s cost has no minimiser.
+CELL_BODY = {"Jellyfish/power/bilinear": ("bilinear", 10.0)}
+
+
+def dynamics_of(cell: str) -> str:
+    return CELL_BODY.get(cell, ("nonlinear", None))[0]
+
+
+def rules_of(cell: str) -> TaskRules:
+    return TaskRules(amplitude_bound=CELL_BODY.get(cell, ("nonlinear", None))[1])
 # K = 1 starts beyond the one-harmonic ones: the best gait of the study's CMA-ES search of the cell (issue 17
 # item 3: the reported optimum is the best of all starts, CMA-ES's gait among them)
 CMAES_STARTS = {"Jellyfish/torque_rate": "experiments/runs/gait-cmaes/Jellyfish-v0/torque_rate/nonlinear/seed0"}
@@ -116,10 +130,11 @@ def cmaes_start(folder: str) -> tuple[str, np.ndarray, float]:
 def _solve_k1(posture, cost: str, starts: tuple, cell: str):
     """The K = 1 optimum: the best admissible KKT point over the one-harmonic starts and the cell's CMA-ES
     gait (every start's end kept in ``starts``)."""
-    sols = [solve_gait_ipopt(posture, cost, harmonics=1, rules=TaskRules(), starts=starts, **SOLVE)]
+    sols = [solve_gait_ipopt(posture, cost, harmonics=1, rules=rules_of(cell), dynamics=dynamics_of(cell),
+                             starts=starts, **SOLVE)]
     if cell in CMAES_STARTS:
         try:
-            sols.append(solve_gait_ipopt(posture, cost, harmonics=1, rules=TaskRules(),
+            sols.append(solve_gait_ipopt(posture, cost, harmonics=1, rules=rules_of(cell), dynamics=dynamics_of(cell),
                                          initial=[cmaes_start(CMAES_STARTS[cell])], **SOLVE))
         except Exception as exc:  # noqa: BLE001 - a start that finds nothing is recorded by the others
             log(cell, "CMA-ES start failed:", exc)
@@ -172,7 +187,8 @@ def study(cells: list[str], k_max: int) -> None:
                 if "starts" in kw:
                     sol = _solve_k1(posture, cost, kw["starts"], cell)
                 else:
-                    sol = solve_gait_ipopt(posture, cost, harmonics=k, rules=TaskRules(), **kw, **SOLVE)
+                    sol = solve_gait_ipopt(posture, cost, harmonics=k, rules=rules_of(cell),
+                                           dynamics=dynamics_of(cell), **kw, **SOLVE)
             except Exception as exc:  # noqa: BLE001 - a failed solve is a result too
                 log(cell, k, "failed:", exc)
                 have.append({"K": k, "error": str(exc), "seconds": time.perf_counter() - t_k})
@@ -235,7 +251,8 @@ def curve(cells: list[str], labels: tuple[str, ...] = ("K1", "Kbest")) -> None:
                 ph, w = seeds[near]
                 posture = make_posture(posture_name, BodyParams(), v)
                 try:
-                    sol = solve_gait_ipopt(posture, cost, harmonics=start["K"], rules=TaskRules(), target_speed=v,
+                    sol = solve_gait_ipopt(posture, cost, harmonics=start["K"], rules=rules_of(cell),
+                                           dynamics=dynamics_of(cell), target_speed=v,
                                            initial=[(f"{1e3 * near:.0f} mm/s optimum", ph, w * v / near)],
                                            perturbed_starts=0, mu_init=1e-6, **SOLVE)
                 except Exception as exc:  # noqa: BLE001

@@ -83,3 +83,19 @@ def test_table_marks_seeds_off_the_target_speed_and_counts_those_near_the_optimu
     line = next(x for x in md.splitlines() if "| bc+ppo-torque |" in x)
     cols = [c.strip() for c in line.split("|")]
     assert "2/3" in cols and "1/3" in cols
+
+
+def test_bilinear_optimal_rows_carry_the_amplitude_bound(study, tmp_path):
+    """Issue 17 item 4: the optimal rows of the bilinear body are measured under the paper's amplitude bound;
+    an evaluation without it (e.g. the earlier 'unavailable' record) is stale and redone."""
+    assert study.expert_env("bilinear", "expert-optimal") == {"amplitude_bound": "paper"}
+    assert study.expert_env("bilinear", "expert-optimal-K") == {"amplitude_bound": "paper"}
+    assert study.expert_env("bilinear", "expert") == {} and study.expert_env("nonlinear", "expert-optimal") == {}
+    p = tmp_path / "expert-optimal.json"
+    old = {"policy": "expert-optimal", "unavailable": "GaitError: no minimiser", "rk4_step": 1e-3,
+           "env_kwargs": {"cost": "power", "dynamics": "bilinear"}}
+    p.write_text(json.dumps(old))
+    assert study.evaluation_current(p) and not study.expert_current(p, "bilinear", "expert-optimal")
+    p.write_text(json.dumps({**old, "env_kwargs": {**old["env_kwargs"], "amplitude_bound": "paper"}}))
+    assert study.expert_current(p, "bilinear", "expert-optimal")
+    assert study.expert_current(p, "nonlinear", "expert-optimal")  # no extra kwargs asked there

@@ -14,8 +14,8 @@ This package imports :mod:`swimenv.rl` (and so torch) only inside the functions 
 
 from swimenv.study.grid import (AGENTS, EXPERTS, FAMILIES, HEARTBEAT_SECONDS, JELLY, LABEL_TO_AGENT, LEECH, NEW_AGENTS,
                                 PROGRESS, SPECS, AgentSpec, Cell, Config, budget, cell_done, choose_best, demos_dir,
-                                earlier_cells, evaluate_job, evaluation_current, expert_done, expert_groups, expert_job,
-                                job_for, seeds_of, stage1, stage2, stage2_extra, train_job, trained)
+                                earlier_cells, evaluate_job, evaluation_current, expert_current, expert_done, expert_env,
+                                expert_groups, expert_job, job_for, seeds_of, stage1, stage2, stage2_extra, train_job, trained)
 from swimenv.study.headline import headline_markdown, headline_rows, plot_cost_speed
 from swimenv.study.jobs import bc_env_kwargs, ensure_demos, evaluate_to, run_job
 from swimenv.study.report import (CSV_COLS, REACH_COST, SPEED_TOLERANCE, collect, gait_shape, plot,
@@ -24,7 +24,7 @@ from swimenv.study.run import run_grid, study_cells
 
 __all__ = ["AGENTS", "EXPERTS", "FAMILIES", "HEARTBEAT_SECONDS", "JELLY", "LABEL_TO_AGENT", "LEECH", "NEW_AGENTS",
            "PROGRESS", "SPECS", "AgentSpec", "Cell", "Config", "budget", "cell_done", "choose_best", "demos_dir",
-           "earlier_cells", "evaluate_job", "evaluation_current", "expert_done", "expert_groups", "expert_job",
+           "earlier_cells", "evaluate_job", "evaluation_current", "expert_current", "expert_done", "expert_env", "expert_groups", "expert_job",
            "job_for", "seeds_of", "stage1", "stage2", "stage2_extra", "train_job", "trained", "headline_markdown",
            "headline_rows", "plot_cost_speed", "bc_env_kwargs", "ensure_demos", "evaluate_to", "run_job", "CSV_COLS",
            "REACH_COST", "SPEED_TOLERANCE", "collect", "gait_shape", "plot", "profile_similarity", "write_tables",

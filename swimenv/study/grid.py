@@ -36,6 +36,9 @@ EXPERTS = ("expert", "expert-matched", "expert-optimal", "expert-optimal-K")
 gait of the cell's dynamics under the env's rules (the paper's class), and the best-K one (the yardstick:
 the K of :func:`best_k_gait`, from ``experiments/results/convergence_in_k.json``)"""
 CONVERGENCE = EXPERIMENTS / "results" / "convergence_in_k.json"
+OPTIMAL_EXPERTS = ("expert-optimal", "expert-optimal-K")
+"""the rows that track a least-cost gait of the env's rules: on the bilinear body under the paper's amplitude
+bound (issue 17 item 4; eq. (3)'s cost has no minimiser at the target without it)"""
 KKT_MAX = 1e-6  # a best-K optimum is used only when the solver certified it (issue 17)
 
 
@@ -330,9 +333,24 @@ def best_k_gait(env_id: str, cost: str, dynamics: str, path: Path = CONVERGENCE)
     return None
 
 
+def expert_env(dynamics: str, policy: str) -> dict:
+    """Env kwargs of an expert row besides cost and dynamics: the paper's amplitude bound
+    (``amplitude_bound="paper"``, 10 rad^2) for the optimal rows on the bilinear body."""
+    return {"amplitude_bound": "paper"} if dynamics == "bilinear" and policy in OPTIMAL_EXPERTS else {}
+
+
+def expert_current(path: Path, dynamics: str, policy: str) -> bool:
+    """:func:`evaluation_current`, and measured under the env kwargs of :func:`expert_env`."""
+    if not evaluation_current(path):
+        return False
+    want = expert_env(dynamics, policy)
+    have = (_load(path) or {}).get("env_kwargs") or {}
+    return all(have.get(k) == v for k, v in want.items())
+
+
 def expert_done(cfg: Config, group) -> bool:
     d = Cell(*group, "expert").dir(Path(cfg.runs)).parent
-    if not all(evaluation_current(d / f"{p}.json") for p in EXPERTS):
+    if not all(expert_current(d / f"{p}.json", group[2], p) for p in EXPERTS):
         return False
     best, ev = best_k_gait(*group), _load(d / "expert-optimal-K.json") or {}
     return "unavailable" in ev if best is None else ev.get("harmonics") == best["harmonics"]

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from swimenv.study.grid import EXPERTS, PROGRESS, _label, _load, _rel, best_k_gait, evaluation_current
+from swimenv.study.grid import (EXPERTS, PROGRESS, _label, _load, _rel, best_k_gait, expert_current,
+                                expert_env)
 
 def bc_env_kwargs(job: dict) -> dict:
     """The env kwargs a behaviour-cloned agent records and trains with: a phase clock at the optimal
@@ -99,19 +100,20 @@ def run_job(job: dict) -> None:
         for pol in EXPERTS:
             p = d / f"{pol}.json"
             stale_k = pol == "expert-optimal-K" and best_k is not None and (_load(p) or {}).get("harmonics") != best_k["harmonics"]
-            if not evaluation_current(p) or stale_k:
+            if not expert_current(p, job["dynamics"], pol) or stale_k:
                 t0 = time.perf_counter()
                 try:
                     if pol == "expert-optimal-K" and best_k is None:
                         raise GaitError("no certified best-K optimum of this cell in experiments/results/"
                                         "convergence_in_k.json (experiments/convergence_in_k.py)")
-                    evaluate_to(p, pol, job["env_id"], {"cost": job["cost"], "dynamics": job["dynamics"]},
+                    evaluate_to(p, pol, job["env_id"], {"cost": job["cost"], "dynamics": job["dynamics"],
+                                                        **expert_env(job["dynamics"], pol)},
                                 job["episodes"], best_k=best_k if pol == "expert-optimal-K" else None)
                 except GaitError as exc:  # no optimum under the env's rules (e.g. bilinear): recorded, not retried
                     from swimenv.envs.core import SwimmerConfig
                     from swimenv.rl.evaluate import write_json_atomic
 
-                    kw = {"cost": job["cost"], "dynamics": job["dynamics"]}
+                    kw = {"cost": job["cost"], "dynamics": job["dynamics"], **expert_env(job["dynamics"], pol)}
                     write_json_atomic(p, {"policy": pol, "unavailable": f"{type(exc).__name__}: {exc}",
                                           "env_kwargs": kw, "rk4_step": SwimmerConfig.rk4_step_of(kw)})
                     print(f"[{job['env_id']} {job['cost']} {job['dynamics']}] {pol}: no such gait "
