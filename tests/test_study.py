@@ -44,13 +44,19 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     # a quick run keeps the three PPO agents of the 10-minute smoke test
     assert study.Config(quick=True).finalize().agents == study.AGENTS
     assert study.stage2_extra(study.Config(quick=True).finalize()) == []
-    # CMA-ES also runs on the other costs and the Leech, one seed, its generations as the budget
+    # CMA-ES and the 20 ms servo agent also run on the other costs and the Leech, one seed; CMA-ES's budget
+    # is its generations, the PPO agent's the stage-2 env steps
     extra = study.stage2_extra(cfg)
-    assert {(c.env_id, c.cost) for c in extra} == {(study.JELLY, "bending_rate"), (study.JELLY, "torque_rate"),
-                                                   (study.LEECH, "power")}
-    assert all(study.seeds_of(cfg, c) == (0,) and study.budget(cfg, c) == cfg.cmaes_generations for c in extra)
-    leech = next(c for c in extra if c.env_id == study.LEECH)
+    assert {(c.env_id, c.cost, c.agent) for c in extra} == {
+        (env, cost, a) for env, cost in ((study.JELLY, "bending_rate"), (study.JELLY, "torque_rate"), (study.LEECH, "power"))
+        for a in ("gait-cmaes", "servo-20ms")}
+    assert all(study.seeds_of(cfg, c) == (0,) for c in extra)
+    assert all(study.budget(cfg, c) == (cfg.cmaes_generations if c.agent == "gait-cmaes" else cfg.stage2_timesteps)
+               for c in extra)
+    leech = next(c for c in extra if c.env_id == study.LEECH and c.agent == "gait-cmaes")
     assert leech.dir(tmp_path, 0) == tmp_path / "gait-cmaes" / "Leech-v0" / "power" / "nonlinear" / "seed0"
+    sj = study.train_job(cfg, next(c for c in extra if c.env_id == study.LEECH and c.agent == "servo-20ms"), 0)
+    assert sj["env_kwargs"] == {"control_dt": 0.02} and sj["hyper"] == {"gamma": 0.96, "gae_lambda": 0.8, "n_steps": 64}
 
 
 def _write(path: Path, data: dict) -> None:

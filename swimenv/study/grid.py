@@ -171,8 +171,9 @@ class Config:
     """env steps per training of the off-policy torque agent"""
     bc_timesteps: int = 300_000
     """env steps of PPO fine-tuning after behaviour cloning"""
-    stage2_agents: tuple[str, ...] = ("gait-cmaes",)
-    """agents also run on the bending_rate / torque_rate / Leech cells (beside the best PPO agent)"""
+    stage2_agents: tuple[str, ...] = ("gait-cmaes", "servo-20ms")
+    """agents also run on the bending_rate / torque_rate / Leech cells (beside the best PPO agent): the
+    search from scratch, and the screening's best RL setting (issue 20: the same agent on the Leech)"""
     stage2_seeds: tuple[int, ...] = (0,)
     """their seeds there"""
     demos_episodes: int = 32
