@@ -46,7 +46,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --model nonlinear: comma-separated starts (frequency-scaled, large-slow, asymmetric, "
                         "amplitude; default: the solver's)")
     p.add_argument("--max-iter", type=int, default=None,
-                   help=f"with --model nonlinear: optimiser iterations per start, 1..{MAX_ITER} (default 300)")
+                   help=f"with --model nonlinear: IPOPT iterations per start and exchange round, 1..{MAX_ITER} (default 1500, the convergence study's)")
     p.add_argument("--joint-limit", type=float, default=None, metavar="RAD",
                    help="with --model nonlinear: max |phi_j| in rad, in (0, pi] (default 0.9 pi, the env's)")
     p.add_argument("--contact-clearance", type=float, default=None, metavar="M",
@@ -121,7 +121,7 @@ def solve_record(posture, cost: str, bound: float | None, symmetric: bool, *, ve
 
 
 def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *, harmonics: int = 1,
-                     dynamics: str = "nonlinear", rules=None, starts=None, max_iter: int = 300) -> dict:
+                     dynamics: str = "nonlinear", rules=None, starts=None, max_iter: int = 1500) -> dict:
     """Solve the nonlinear-model gait and return the JSON record of ``swimenv solve --model nonlinear``.
 
     Keys of the bilinear record that have no meaning here (lam, beta, one_minus_beta) are None;
@@ -221,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} only with --model "
                              "nonlinear (Theorem 1's bilinear solve "
                              "has no starts, iterations, harmonics or rules)")
-    max_iter = 300 if args.max_iter is None else int_in("--max-iter", args.max_iter, 1, MAX_ITER)
+    max_iter = 1500 if args.max_iter is None else int_in("--max-iter", args.max_iter, 1, MAX_ITER)
     if args.joint_limit is not None:
         float_in("--joint-limit", args.joint_limit, 0.0, float(np.pi), lo_open=True, unit="rad")
     if args.contact_clearance is not None:

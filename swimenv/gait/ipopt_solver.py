@@ -619,7 +619,7 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                      symmetric: bool = False, starts: tuple[str, ...] = ONE_HARMONIC_STARTS,
                      initial: list | tuple | None = None, perturbed_starts: int = 1, seed: int = 0,
                      points: int | None = None, constraint_points: int | None = None, check_points: int = 2048,
-                     select_margin: float = 0.3, max_iter: int = 600, max_cpu_time: float = 300.0,
+                     select_margin: float = 0.3, max_iter: int = 1500, max_cpu_time: float = 600.0,
                      tol: float = 1e-9, steady_velocity: bool = False, print_level: int = 0,
                      mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None) -> IpoptSolution:
     """The least-cost K-harmonic periodic gait under the task's rules, by IPOPT (module docstring).

@@ -262,7 +262,8 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
     out, runs = Path(cfg.out), Path(cfg.runs)
     groups = expert_groups(cells)
     colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3", "expert-optimal-K": "C7",
-              "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "gait-cmaes-paper": "teal", "gait-cmaes-refined": "navy", "torque-td3-pink": "C6", "torque-bc": "C8"}
+              "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "gait-cmaes-paper": "teal", "gait-cmaes-refined": "navy", "torque-td3-pink": "C6", "torque-bc": "C8",
+              "servo-20ms": "tab:olive"}
     # learning curves: eval v_x, mean cost (display units) and episode reward vs env steps
     unit = {"power": (1e3, "mW"), "bending_rate": (1.0, "rad²/s²"), "torque_rate": (1e12, "(µN·m)²/s²")}
     fig, axes = plt.subplots(3, len(groups), figsize=(4.2 * len(groups), 9), squeeze=False)
@@ -343,3 +344,71 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
     fig.tight_layout()
     fig.savefig(out / "speed_traces.png", dpi=110)
     plt.close(fig)
+    plot_rl_curves(cfg, cells)
+
+
+def plot_rl_curves(cfg: Config, cells: list[Cell]) -> Path | None:
+    """The from-scratch RL agents' learning curves (issue 20 item 3): speed and cost over the K = 1 optimum's
+    against env steps, one line per seed, for every cell with such an agent; the optimum (K = 1 and best K)
+    and the target as lines. Written to ``<out>/rl_learning_curves.png``; None when no curve exists."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out, runs = Path(cfg.out), Path(cfg.runs)
+    rl = [c for c in cells if c.spec is not None and c.spec.family == "rl" and c.spec.kind == "train"]
+    groups = [g for g in expert_groups(rl) if g[2] == "nonlinear"]
+    if not groups:
+        return None
+    fig, axes = plt.subplots(2, len(groups), figsize=(4.4 * len(groups), 6.4), squeeze=False)
+    drew = False
+    for j, g in enumerate(groups):
+        ed = Cell(*g, "expert").dir(runs).parent
+        opt = _load(ed / "expert-optimal.json") or {}
+        optk = _load(ed / "expert-optimal-K.json") or {}
+        c_ref = opt.get("mean_cost")
+        ax_v, ax_c = axes[0, j], axes[1, j]
+        for k, c in enumerate(x for x in rl if x.group == g):
+            color = f"C{k % 10}"
+            for s in seeds_of(cfg, c):
+                p = c.dir(runs, s) / "eval.csv"
+                if not p.exists():
+                    continue
+                with open(p) as fh:
+                    rr = [r for r in csv.DictReader(fh) if r.get("v_x") and r.get("mean_cost")]
+                if not rr:
+                    continue
+                steps = [float(r["timesteps"]) / 1e6 for r in rr]
+                lab = c.spec.label if s == seeds_of(cfg, c)[0] else None
+                ax_v.plot(steps, [1e3 * float(r["v_x"]) for r in rr], "-", lw=1, color=color, alpha=0.8, label=lab)
+                if c_ref:
+                    ax_c.plot(steps, [float(r["mean_cost"]) / c_ref for r in rr], "-", lw=1, color=color, alpha=0.8,
+                              label=lab)
+                drew = True
+        ax_v.axhline(-100.0, color="r", lw=0.8, ls="--", label="target −100 mm/s")
+        ax_v.axhspan(-105.0, -95.0, color="r", alpha=0.08)
+        if c_ref:
+            ax_c.axhline(1.0, color="k", lw=0.8, ls="-.", label="K = 1 optimum")
+            ax_c.axhline(1.1, color="k", lw=0.6, ls=":", label="1.1 × (the goal)")
+            if optk.get("mean_cost") and optk.get("harmonics", 1) > 1:
+                ax_c.axhline(optk["mean_cost"] / c_ref, color="C7", lw=0.8, ls="--",
+                             label=f"best-K optimum (K = {optk['harmonics']})")
+            ax_c.set_yscale("log")
+        ax_v.set_title(f"{g[0].split('/')[-1]} {g[1]} {g[2]}", fontsize=9)
+        ax_v.set_ylabel("eval v_x (mm/s)")
+        ax_c.set_ylabel("eval cost / K = 1 optimum")
+        ax_c.set_xlabel("env steps (M)")
+        for ax in (ax_v, ax_c):
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=6)
+    if not drew:
+        plt.close(fig)
+        return None
+    fig.suptitle("RL from scratch: the training's own evaluations (deterministic, 4 episodes), one line per seed",
+                 fontsize=9)
+    fig.tight_layout()
+    path = out / "rl_learning_curves.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
