@@ -107,13 +107,21 @@ swimenv/Leech-v0:gait:
   <<: *gait
 
 # The -v1 envs (the exact speed penalty, 6 s episodes; docs/reward.md): the servo entry, so that
-# `swimenv train --env swimenv/Jellyfish-v1 --mode servo` runs (issue 20 screening, lever h-v1, with
-# benchmarks/rl_screening.py's --env-kwarg control_dt=0.02 --hyper gamma=0.96 gae_lambda=0.8 n_steps=64).
-swimenv/Jellyfish-v1:servo:
+# The recommended RL interface of the -v1 envs (issue 20 item 3): servo set points every 20 ms, the
+# screening's best from-scratch setting (benchmarks/rl_screening.py, lever a: -103.5 / -11.0 / -93.3 mm/s
+# at 300k steps, 2.9-3.1x the K = 1 optimum's power; baselines/README.md). gamma 0.96 = a 0.5 s horizon (two
+# strokes of the optimum), gae_lambda 0.8 (an advantage horizon of 4.3 decisions = 86 ms), 16 x 64
+# decisions = 1.28 s per body a rollout. The study's agent "servo-20ms" (swimenv/study/grid.py) is the
+# same setting on the -v0 envs.
+swimenv/Jellyfish-v1:servo: &servo20
   <<: *servo
+  env_kwargs: {action_mode: servo, control_dt: 0.02}
+  n_steps: 64
+  gamma: 0.96
+  gae_lambda: 0.8
 
 swimenv/Leech-v1:servo:
-  <<: *servo
+  <<: *servo20
 
 swimenv/Jellyfish-v1:torque:
   <<: *torque
