@@ -171,6 +171,9 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
       = 3e-5 N m/rad, kd = ``servo_kd`` = 9e-8 N m s/rad. ``servo_range`` is ``servo_margin`` (2)
       times the peak set-point offset an expert needs to produce the optimal gait,
       |phi* - phi_eta + (u_ff + kd phi*_dot)/kp| (``env.unwrapped.servo_range``, rad).
+      **The recommended interface for RL from scratch**: servo set points every 20 ms
+      (``control_dt=0.02``), the screening's best setting (``benchmarks/rl_screening.py``, lever ``a``;
+      baselines/README.md) and the ``-v1`` servo entries of ``baselines/ppo.yml``.
 
     * ``action_mode="gait"``: one decision per gait period (:mod:`swimenv.envs.gait_mode`).
       ``Box(-1, 1, (2 K l + 1,))``, K = ``gait_harmonics``: the next period's joint phasors
