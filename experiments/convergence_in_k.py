@@ -273,11 +273,26 @@ def render() -> None:
              "`python experiments/convergence_in_k.py` (resumable; each solve bounded by IPOPT's max_iter "
              f"{SOLVE['max_iter']} and max_cpu_time {SOLVE['max_cpu_time']:.0f} s a round). 18 links, target "
              "v_x = -100 mm/s, the env's rules (|phi_j| <= 0.9 pi, non-adjacent links >= 2.98 mm apart), nonlinear "
-             "dynamics (eq. 1, rotation free). KKT = relative projected-gradient residual on the solved "
+             "dynamics (eq. 1, rotation free; the bilinear cell: eq. 3 under the paper's ||theta_hat||^2 <= 10). KKT = relative projected-gradient residual on the solved "
              "constraints; dual inf = IPOPT's final scaled dual infeasibility; compl = max lambda_i g_i; "
              "admissible = rules kept on 400 and 2048 instants a period; gain = (C_{K-1} - C_K) / C_{K-1}. A row "
              "whose KKT residual is above 1e-6 stopped at IPOPT's max_iter / max_cpu_time: an admissible gait at the "
              "target speed (an upper bound on the K-harmonic optimum), not a certified KKT point.", ""]
+    lines += ["## Summary (certified rows: KKT <= 1e-6, admissible on 400 and 2048 instants)", "",
+              "| cell | K | cost | gain over K - 1 | omega (rad/s) | peak joint (rad) | clearance (mm) | KKT | solve (s) |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for cell, data in res.get("cells", {}).items():
+        unit, sc, _ = UNITS[CELLS[cell][1]]
+        prev = None
+        for r in data["rows"]:
+            if "cost" not in r or r["kkt_residual"] > KKT_TARGET or not r["admissible_2048"]:
+                continue
+            gain = "" if prev is None else f"{100 * (prev - r['cost']) / abs(prev):.1f} %"
+            lines.append(f"| {cell} | {r['K']} | {sc * r['cost']:.6g} {unit} | {gain} | {r['omega']:.2f} | "
+                         f"{r['peak_joint_angle']:.3f} | {1e3 * r['min_clearance']:.3f} | {r['kkt_residual']:.1e} | "
+                         f"{r['seconds']:.0f} |")
+            prev = r["cost"]
+    lines.append("")
     for cell, data in res.get("cells", {}).items():
         cost = CELLS[cell][1]
         unit, sc, _ = UNITS[cost]

@@ -101,3 +101,27 @@ def test_cli_errors(scr, argv, capsys):
     assert scr.main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("rl_screening:")
+
+
+def test_final_evaluation_redone_when_trained_further(scr, tmp_path, monkeypatch):
+    """A run resumed to a larger budget is evaluated again: the evaluation records the model's steps
+    (result.json's num_timesteps) and is reused only for the same steps."""
+    import json
+
+    import swimenv.rl.evaluate as ev_mod
+
+    cfg = scr.Config(runs=tmp_path)
+    out = scr.run_dir(cfg, "a", 0)
+    out.mkdir(parents=True)
+    (out / "result.json").write_text(json.dumps({"num_timesteps": 300032}))
+    calls = []
+
+    def fake(policy, **kw):
+        calls.append(policy)
+        return {"v_x": -0.1, "mean_cost": 1e-3, "terminated_rate": 0.0}
+
+    monkeypatch.setattr(ev_mod, "evaluate_policy_spec", fake)
+    assert scr.final_evaluation(cfg, "a", 0)["trained_steps"] == 300032 and len(calls) == 1
+    assert scr.final_evaluation(cfg, "a", 0)["trained_steps"] == 300032 and len(calls) == 1  # reused
+    (out / "result.json").write_text(json.dumps({"num_timesteps": 1000448}))
+    assert scr.final_evaluation(cfg, "a", 0)["trained_steps"] == 1000448 and len(calls) == 2  # redone
