@@ -58,6 +58,9 @@ def rules_of(cell: str) -> TaskRules:
     return TaskRules(amplitude_bound=CELL_BODY.get(cell, ("nonlinear", None))[1])
 # K = 1 starts beyond the one-harmonic ones: the best gait of the study's CMA-ES search of the cell (issue 17
 # item 3: the reported optimum is the best of all starts, CMA-ES's gait among them)
+# the rate costs: IPOPT from the one-harmonic starts ran 15 min (bending rate) and 21 min (torque rate) on one
+# core without a K = 1 result (session 7), so their K = 1 solve starts from SLSQP's optimum (and CMA-ES's gait)
+SLSQP_FIRST = ("Jellyfish/bending_rate", "Jellyfish/torque_rate")
 CMAES_STARTS = {"Jellyfish/torque_rate": "experiments/runs/gait-cmaes/Jellyfish-v0/torque_rate/nonlinear/seed0"}
 UNITS = {"power": ("mW", 1e3, "W"), "bending_rate": ("rad^2/s^2", 1.0, "rad^2/s^2"),
          "torque_rate": ("nN^2 m^2/s^2", 1e18, "N^2 m^2/s^2")}
@@ -127,11 +130,27 @@ def cmaes_start(folder: str) -> tuple[str, np.ndarray, float]:
     return f"CMA-ES gait ({folder})", ph[0], float(w[0])
 
 
+def _slsqp_start(posture, cost: str, cell: str) -> tuple[str, np.ndarray, float]:
+    """(name, phasors, omega) of SLSQP's K = 1 optimum (swimenv.gait.nonlinear.solve_nonlinear_gait, the
+    expert's starts): a start near a KKT point for the cells whose one-harmonic starts IPOPT finds slow."""
+    from swimenv.expert.policy import EXPERT_OPTIMAL_STARTS
+    from swimenv.gait.nonlinear import solve_nonlinear_gait
+
+    g = solve_nonlinear_gait(posture, cost, dynamics=dynamics_of(cell), rules=rules_of(cell),
+                             starts=EXPERT_OPTIMAL_STARTS)
+    return f"SLSQP optimum (KKT {g.kkt_residual:.1e})", g.joint_phasors, g.omega
+
+
 def _solve_k1(posture, cost: str, starts: tuple, cell: str):
-    """The K = 1 optimum: the best admissible KKT point over the one-harmonic starts and the cell's CMA-ES
-    gait (every start's end kept in ``starts``)."""
-    sols = [solve_gait_ipopt(posture, cost, harmonics=1, rules=rules_of(cell), dynamics=dynamics_of(cell),
-                             starts=starts, **SOLVE)]
+    """The K = 1 optimum: the best admissible KKT point over the one-harmonic starts (none for the cells of
+    :data:`SLSQP_FIRST`, which start from SLSQP's optimum instead) and the cell's CMA-ES gait (every start's
+    end kept in ``starts``)."""
+    if cell in SLSQP_FIRST:
+        sols = [solve_gait_ipopt(posture, cost, harmonics=1, rules=rules_of(cell), dynamics=dynamics_of(cell),
+                                 initial=[_slsqp_start(posture, cost, cell)], **SOLVE)]
+    else:
+        sols = [solve_gait_ipopt(posture, cost, harmonics=1, rules=rules_of(cell), dynamics=dynamics_of(cell),
+                                 starts=starts, **SOLVE)]
     if cell in CMAES_STARTS:
         try:
             sols.append(solve_gait_ipopt(posture, cost, harmonics=1, rules=rules_of(cell), dynamics=dynamics_of(cell),
