@@ -60,6 +60,7 @@ def rules_of(cell: str) -> TaskRules:
 # item 3: the reported optimum is the best of all starts, CMA-ES's gait among them)
 # the rate costs: IPOPT from the one-harmonic starts ran 15 min (bending rate) and 21 min (torque rate) on one
 # core without a K = 1 result (session 7), so their K = 1 solve starts from SLSQP's optimum (and CMA-ES's gait)
+CMAES_SOLVE = {"max_iter": 400, "max_cpu_time": 60.0}  # the CMA-ES start: from it IPOPT ran > 10 min (session 7)
 SLSQP_FIRST = ("Jellyfish/bending_rate", "Jellyfish/torque_rate")
 CMAES_STARTS = {"Jellyfish/torque_rate": "experiments/runs/gait-cmaes/Jellyfish-v0/torque_rate/nonlinear/seed0"}
 UNITS = {"power": ("mW", 1e3, "W"), "bending_rate": ("rad^2/s^2", 1.0, "rad^2/s^2"),
@@ -154,7 +155,7 @@ def _solve_k1(posture, cost: str, starts: tuple, cell: str):
     if cell in CMAES_STARTS:
         try:
             sols.append(solve_gait_ipopt(posture, cost, harmonics=1, rules=rules_of(cell), dynamics=dynamics_of(cell),
-                                         initial=[cmaes_start(CMAES_STARTS[cell])], **SOLVE))
+                                         initial=[cmaes_start(CMAES_STARTS[cell])], **CMAES_SOLVE))
         except Exception as exc:  # noqa: BLE001 - a start that finds nothing is recorded by the others
             log(cell, "CMA-ES start failed:", exc)
     ok = [x for x in sols if x.converged] or sols
