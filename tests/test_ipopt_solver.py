@@ -10,6 +10,7 @@ import os
 
 import numpy as np
 import pytest
+from forced_gait import computed_torque
 
 from swimenv.gait.ipopt_solver import KKT_TARGET, admissibility, solve_gait_ipopt
 from swimenv.gait.lemma import GaitError
@@ -94,24 +95,7 @@ def test_independent_simulation_of_the_optimum(request, posture, which):
     from swimenv.model import Chain
 
     ch = Chain(posture.body)
-    ph, w = g.joint_phasors, g.omega
-    k = np.arange(1, g.harmonics + 1)
-    Bt = ch.B.T
-
-    def shape(t):
-        e = np.exp(1j * w * t * k)
-        return (g.phi_eta + np.real(e @ ph), np.real((1j * k * w * e) @ ph), np.real((-(k * w) ** 2 * e) @ ph))
-
-    def torque(t, y):
-        n = ch.n
-        th, dth, v = y[:, :n], y[:, n:2 * n], y[:, 2 * n + 2:]
-        f, df, ddf = shape(t)
-        a = ddf + 4e4 * (f - th @ Bt.T) + 400.0 * (df - dth @ Bt.T)
-        rhs, _ = ch.applied_torque(th, dth, v)
-        Jt = ch.mass_matrix(th)
-        G = Bt @ np.linalg.solve(Jt[0], ch.B_act)
-        b0 = Bt @ np.linalg.solve(Jt[0], rhs[0])
-        return np.linalg.solve(G, a[0] - b0)[None]
+    torque = computed_torque(ch, g.phi_eta, g.joint_phasors, g.omega)
 
     th0, dth0 = g.theta(0.0)[0], g.dtheta(0.0)[0]
     y0 = np.concatenate([th0, dth0, [0.0, 0.0], g.velocity(0.0)[0]])[None]

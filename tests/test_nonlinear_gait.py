@@ -6,6 +6,7 @@ experiments/nonlinear_optimum.py; these run in a few tens of seconds.
 
 import numpy as np
 import pytest
+from forced_gait import computed_torque
 
 from swimenv.gait import GaitError, solve_gait
 from swimenv.gait.nonlinear import KKT_TOLERANCE, UnreachableTargetError, solve_nonlinear_gait
@@ -71,23 +72,7 @@ def test_periodic_solution_matches_a_long_simulation_with_free_rotation(posture,
     assert abs(st.rho) > 1e-2  # it turns: the rotation is genuinely free
     ch = prob.chain
     ph, w = prob.split(p)
-    k = np.arange(1, prob.K + 1)
-    Bt = ch.B.T
-
-    def shape(t):
-        e = np.exp(1j * w * t * k)
-        return (prob.phi_eta + np.real(e @ ph), np.real((1j * k * w * e) @ ph), np.real((-(k * w) ** 2 * e) @ ph))
-
-    def torque(t, y):  # computed torque: phi_ddot = phi*_ddot + 4e4 (phi* - phi) + 400 (phi*_dot - phi_dot)
-        n = ch.n
-        th, dth, v = y[:, :n], y[:, n:2 * n], y[:, 2 * n + 2:]
-        f, df, ddf = shape(t)
-        a = ddf + 4e4 * (f - th @ Bt.T) + 400.0 * (df - dth @ Bt.T)
-        rhs, _ = ch.applied_torque(th, dth, v)
-        Jt = ch.mass_matrix(th)
-        G = Bt @ np.linalg.solve(Jt[0], ch.B_act)  # B^T J^-1 B_a
-        b0 = Bt @ np.linalg.solve(Jt[0], rhs[0])
-        return np.linalg.solve(G, a[0] - b0)[None]
+    torque = computed_torque(ch, prob.phi_eta, ph, w)
 
     y0 = np.concatenate([st.theta[0], st.dtheta[0], [0.0, 0.0], 0.9 * st.v[0]])[None]
     T = 2 * np.pi / w
