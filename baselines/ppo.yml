@@ -106,7 +106,7 @@ swimenv/Leech-v0:residual:
 swimenv/Leech-v0:gait:
   <<: *gait
 
-# The -v1 envs (the exact speed penalty, 6 s episodes; docs/reward.md): the servo entry, so that
+# The -v1 envs (the exact speed penalty, 6 s episodes; docs/reward.md).
 # The recommended RL interface of the -v1 envs (issue 20 item 3): servo set points every 20 ms, the
 # screening's best from-scratch setting (benchmarks/rl_screening.py, lever a: -103.5 / -11.0 / -93.3 mm/s
 # at 300k steps, 2.9-3.1x the K = 1 optimum's power; baselines/README.md). gamma 0.96 = a 0.5 s horizon (two

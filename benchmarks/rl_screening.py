@@ -165,6 +165,43 @@ LEVERS: dict[str, Lever] = {
                           "the first stage a curriculum on contact_clearance would start from",
                           ("--mode", "torque", "--env-kwarg", "phase_clock=gait", "--env-kwarg",
                            "contact_clearance=0")),
+    # session 8: the oscillator with decisions of 100 ms on the -v1 reward. The speed term sees the
+    # centre-of-mass velocity through a 1 s average, so an action's effect on it arrives ~1 s (50
+    # decisions of 20 ms) later, beyond the 0.5 s horizon (gamma 0.96) of every 20 ms lever: those
+    # agents see a stroke's cost at once and its speed heavily discounted. Here gamma 0.95 is a 2 s
+    # horizon (20 decisions), gae_lambda 0.9 an advantage horizon of 6.9 decisions (0.69 s),
+    # n_steps 60 = one 6 s episode per body a rollout; action sd 0.135 (log_std_init -2).
+    "i-osc-100": Lever("the oscillator on swimenv/Jellyfish-v1, decisions every 100 ms, gamma 0.95 (a 2 s horizon, "
+                       "past the speed average's 1 s delay), gae_lambda 0.9, n_steps 60, log_std_init -2",
+                       ("--mode", "oscillator", "--env-kwarg", "control_dt=0.1", "--hyper", "gamma=0.95",
+                        "--hyper", "gae_lambda=0.9", "--hyper", "n_steps=60", "--hyper",
+                        f"policy_kwargs=dict(log_std_init=-2.0, {_NET})"), env_id="swimenv/Jellyfish-v1"),
+    # i-osc-100 measured first: its per-decision white noise (60 independent draws an episode) averages out
+    # in the episode's speed, and a = 0 swims at +2 mm/s (return -170 a 6 s episode against the K = 1
+    # optimum's -40), so the mean stroke's gradient is small there. gSDE with sde_sample_freq -1 draws the
+    # exploration matrix once a rollout (n_steps 60 = one episode a body): the noise is a smooth function
+    # of the state, near-constant over an episode, i.e. exploration in the gait's parameters as CMA-ES's.
+    # log_std_init -3: sd e^-3 x |latent| (128 tanh features) ~ 0.2-0.3 of the action range at the start.
+    "i-osc-gsde": Lever("i-osc-100 with gSDE, the exploration matrix drawn once an episode (sde_sample_freq -1, "
+                        "n_steps 60), log_std_init -3",
+                        ("--mode", "oscillator", "--env-kwarg", "control_dt=0.1", "--hyper", "gamma=0.95",
+                         "--hyper", "gae_lambda=0.9", "--hyper", "n_steps=60", "--noise", "gsde", "--hyper",
+                         "sde_sample_freq=-1", "--hyper", f"policy_kwargs=dict(log_std_init=-3.0, {_NET})"),
+                        env_id="swimenv/Jellyfish-v1"),
+    # Both i-osc runs measured first: they drift to no stroke, the exact penalty's pull there is weak. At
+    # v = 0 the speed term's slope in v is w / |v*|: 4.1 / |v*| for v1's default w = 3 mu, against v0's
+    # quadratic 2 x 50 / |v*| = 100 / |v*|, 24x stronger, and lever a (v0) swims where h-v1 (v1) does not.
+    # Any w above mu = 1.35 keeps the maximiser on target, so v1 with w_speed 50 keeps v0's pull at no
+    # stroke (half its slope there, the same slope everywhere) and the exact penalty's maximiser.
+    "j-v1-w50": Lever("a on swimenv/Jellyfish-v1 with w_speed 50 (the exact penalty at v0's weight: 12x v1's "
+                      "default pull away from the target, the maximiser still on target)",
+                      (*_A, "--env-kwarg", "w_speed=50"), env_id="swimenv/Jellyfish-v1"),
+    # j-v1-w50 measured first: no better than h-v1. v1's other change against v0 that a policy cannot see
+    # is the warm-up: the speed term counts only after 2 s, and the observation carries no time, so for a
+    # third of the steps the same states are paid for their cost alone (no stroke is best there).
+    "j-v1-w50-nowarm": Lever("j-v1-w50 with speed_warmup 0 (the speed term counts from the start, as in v0)",
+                             (*_A, "--env-kwarg", "w_speed=50", "--env-kwarg", "speed_warmup=0"),
+                             env_id="swimenv/Jellyfish-v1"),
 }
 
 
