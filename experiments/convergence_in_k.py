@@ -12,6 +12,8 @@ residual (relative projected gradient) and the admissibility on 400 and 2048 ins
     python experiments/convergence_in_k.py                 # the study (resumable: cells in the JSON are kept)
     python experiments/convergence_in_k.py --curve         # then the cost-speed curve (also resumable)
     python experiments/convergence_in_k.py --render        # markdown + figure from the JSON
+    python experiments/convergence_in_k.py --cells Jellyfish/power --omega-path 3:22,19,16.5
+                                                           # K = 3 by continuation in the frequency
 
 Writes experiments/results/convergence_in_k.{json,md}, experiments/results/cost_speed_curve.json and
 docs/figures/convergence_in_k.png. One core.
@@ -228,6 +230,70 @@ def study(cells: list[str], k_max: int) -> None:
         save(OUT_JSON, res)
 
 
+OMEGA_PATH_SOLVE = {"max_iter": 1500, "max_cpu_time": 300.0}  # a fixed-frequency solve of the path
+
+
+def omega_path(cell: str, k: int, omegas: tuple[float, ...]) -> None:
+    """K harmonics by continuation in the frequency: the K - 1 optimum (its K-th harmonic zero, plus one
+    start with a random K-th harmonic of 5 % of the stroke), solved at the fixed frequencies ``omegas`` in
+    turn (``omega_bounds=(w, w)``, each from the previous one's end), then with the frequency free from the
+    cheapest of them. Why: the issue's K = 3 optimum sits at 15.7 rad/s, K = 2's at 24.3, and the direct
+    starts (the K - 1 optimum as it is, or slowed x0.7) found no point (session 7). Every solve of the path
+    is kept in the cell's ``omega_path`` record; a certified free end becomes the cell's K row."""
+    posture_name, cost, _, _ = CELLS[cell]
+    posture = make_posture(posture_name, BodyParams(), SPEED)
+    res = load(OUT_JSON)
+    entry = res["cells"][cell]
+    prev = next(r for r in entry["rows"] if r.get("K") == k - 1 and "cost" in r)
+    path = entry.setdefault("omega_path", {}).setdefault(f"K{k}", [])
+    start = [(f"K={k - 1} optimum", phasors_of(prev), prev["omega"])]
+    n_pert = 1
+    ends = []
+    for w in omegas:
+        log(cell, f"K = {k} at omega {w:g}")
+        try:
+            sol = solve_gait_ipopt(posture, cost, harmonics=k, rules=rules_of(cell), dynamics=dynamics_of(cell),
+                                   initial=start, perturbed_starts=n_pert, omega_bounds=(w, w), **OMEGA_PATH_SOLVE)
+        except Exception as exc:  # noqa: BLE001 - the path's failure is a result
+            log(cell, k, w, "failed:", exc)
+            path.append({"omega_fixed": w, "error": str(exc)})
+            save(OUT_JSON, res)
+            continue
+        r = record(sol)
+        r["omega_fixed"] = w
+        log(cell, k, f"omega {w:g}: cost {r['cost']:.6g} KKT {r['kkt_residual']:.2g} admissible "
+            f"{r['admissible_2048']} {r['seconds']:.0f} s")
+        path.append(r)
+        save(OUT_JSON, res)
+        start = [(f"K={k} at omega {w:g}", sol.gait.joint_phasors, w)]
+        n_pert = 0
+        if r["admissible_2048"]:
+            ends.append(r)
+    if not ends:
+        log(cell, k, "no admissible point on the path")
+        return
+    best = min(ends, key=lambda r: r["cost"])
+    init = [(f"K={k} at omega {best['omega_fixed']:g} (frequency path)", phasors_of(best), best["omega"])]
+    for _round in range(3):
+        sol = solve_gait_ipopt(posture, cost, harmonics=k, rules=rules_of(cell), dynamics=dynamics_of(cell),
+                               initial=init, perturbed_starts=0, mu_init=1e-6, **SOLVE)
+        r = record(sol)
+        r["omega_fixed"] = None
+        path.append(r)
+        save(OUT_JSON, res)
+        log(cell, k, f"free: cost {r['cost']:.6g} omega {r['omega']:.4g} KKT {r['kkt_residual']:.2g} "
+            f"admissible {r['admissible_2048']} {r['seconds']:.0f} s")
+        if r["kkt_residual"] <= KKT_TARGET and r["admissible_2048"]:
+            rows = entry["rows"]
+            while rows and (rows[-1].get("K", 0) >= k):
+                rows.pop()
+            if rows and rows[-1].get("K") == k - 1:
+                rows.append(r)
+            save(OUT_JSON, res)
+            return
+        init = [(f"K={k} free end", phasors_of(r), r["omega"])]
+
+
 def best_row(rows: list[dict]) -> dict:
     ok = [r for r in rows if "cost" in r and r["admissible_2048"]]
     return min(ok, key=lambda r: r["cost"])
@@ -384,12 +450,19 @@ def main() -> None:
     ap.add_argument("--curve", action="store_true", help="the cost-speed curve (after the study)")
     ap.add_argument("--curve-labels", default="K1,Kbest", help="with --curve: K1, Kbest or both")
     ap.add_argument("--render", action="store_true", help="only the markdown and the figure")
+    ap.add_argument("--omega-path", metavar="K:W1,W2,...", default=None,
+                    help="K harmonics of the (one) cell by continuation in the frequency through W1, W2, ... rad/s")
     a = ap.parse_args()
     cells = [c.strip() for c in a.cells.split(",") if c.strip()]
     unknown = [c for c in cells if c not in CELLS]
     if unknown:
         raise SystemExit(f"unknown cells {unknown}; choose from {list(CELLS)}")
-    if not a.render:
+    if a.omega_path:
+        k, ws = a.omega_path.split(":")
+        if len(cells) != 1:
+            raise SystemExit("--omega-path needs one cell (--cells)")
+        omega_path(cells[0], int(k), tuple(float(w) for w in ws.split(",")))
+    elif not a.render:
         if a.curve:
             curve(cells, tuple(t.strip() for t in a.curve_labels.split(",")))
         else:

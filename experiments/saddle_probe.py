@@ -53,14 +53,16 @@ class Config:
     out: Path = REPO / "experiments" / "results" / "saddle_probe"
 
 
-def held_returns(cfg: Config, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Episode return, mean v_x after the 2 s warm-up, ended early, of each held action (N, 35)."""
+def held_returns(cfg: Config, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Episode return, mean v_x after the 2 s warm-up, ended early, ended by self-contact (not by the
+    divergence guard, which counts the joint limit), of each held action (N, 35)."""
     n = len(actions)
     envs = gym.make_vec(cfg.env_id, num_envs=n, vectorization_mode="vector_entry_point",
                         action_mode="oscillator", control_dt=cfg.control_dt)
     envs.reset(seed=cfg.seed)
     ret, alive = np.zeros(n), np.ones(n, dtype=bool)
     ended = np.zeros(n, dtype=bool)
+    contact = np.zeros(n, dtype=bool)
     vs: list[np.ndarray] = []
     t = 0.0
     while alive.any():
@@ -70,11 +72,12 @@ def held_returns(cfg: Config, actions: np.ndarray) -> tuple[np.ndarray, np.ndarr
         if t > 2.0 + 1e-9:
             vs.append(np.where(alive, info["v_x"], np.nan))
         ended |= alive & term
+        contact |= alive & term & np.asarray(info["self_contact"], dtype=bool)
         alive &= ~(term | trunc)
     envs.close()
     with np.errstate(all="ignore"):
         v = np.nanmean(np.array(vs), axis=0) if vs else np.full(n, np.nan)
-    return ret, v, ended
+    return ret, v, ended, contact
 
 
 def main(cfg: Config = Config()) -> None:
@@ -88,10 +91,11 @@ def main(cfg: Config = Config()) -> None:
     for name, mu in centres.items():
         for s in cfg.sigmas:
             acts = np.clip(mu + s * eps, -1.0, 1.0) if s > 0 else mu[None]
-            R, v, ended = held_returns(cfg, acts)
+            R, v, ended, contact = held_returns(cfg, acts)
             rows.append({"centre": name, "sigma": s, "samples": len(acts), "mean_return": float(R.mean()),
                          "sd_return": float(R.std()), "best_return": float(R.max()),
                          "best_v_x": float(v[np.argmax(R)]), "ended_early": float(ended.mean()),
+                         "self_contact": float(contact.mean()),
                          "swims": float(np.mean(v < cfg.fast_speed))})
             print(rows[-1], flush=True)
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
@@ -103,11 +107,11 @@ def main(cfg: Config = Config()) -> None:
              f"{cfg.samples} standard-normal draws eps for every centre and sigma. Return of a 6 s episode "
              "(the env's reward, per decision summed); v_x the mean after the 2 s warm-up; \"swims\": share of "
              f"samples with v_x < {cfg.fast_speed * 1e3:.0f} mm/s.", "",
-             "| centre | sigma | mean return | sd | best return | best sample's v_x (mm/s) | ended early | swims |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| centre | sigma | mean return | sd | best return | best sample's v_x (mm/s) | ended early | by self-contact | swims |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['centre']} | {r['sigma']:g} | {r['mean_return']:.1f} | {r['sd_return']:.1f} | "
-                     f"{r['best_return']:.1f} | {r['best_v_x'] * 1e3:.1f} | {r['ended_early']:.2f} | {r['swims']:.2f} |")
+                     f"{r['best_return']:.1f} | {r['best_v_x'] * 1e3:.1f} | {r['ended_early']:.2f} | {r['self_contact']:.2f} | {r['swims']:.2f} |")
     cfg.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -136,11 +136,28 @@ def test_frequency_bounds(posture, k1):
         solve_gait_ipopt(posture, "power", omega_bounds=(30.0, 20.0))
 
 
+def test_restart_from_an_uncertified_end(posture, k1):
+    """An end stopped by ``max_iter`` is solved again from itself (``restarts``): from a start 3 % off in
+    amplitude and 5 % in frequency, 30 iterations a round stop at KKT 3e-2 (measured) with
+    ``restarts=0``; one restart from that end reaches the K = 1 optimum (9.7e-8 measured) and says so in
+    its start's name; its cost is the optimum's to 1e-7."""
+    start = [("near the optimum", 1.03 * k1.gait.joint_phasors, 0.95 * k1.omega)]
+    stopped = solve_gait_ipopt(posture, "power", initial=start, max_iter=30, restarts=0)
+    if stopped.kkt_residual <= KKT_TARGET:
+        pytest.skip("30 iterations certified this start here: the limit does not bite")
+    again = solve_gait_ipopt(posture, "power", initial=start, max_iter=30, restarts=1)
+    assert again.kkt_residual <= KKT_TARGET and again.admissible_2048.admissible
+    assert "end (KKT" in again.start and len(again.starts) == 2
+    assert again.mean_cost == pytest.approx(k1.mean_cost, rel=1e-7)
+
+
 def test_bad_input(posture):
     with pytest.raises(ValueError, match="harmonics"):
         solve_gait_ipopt(posture, "power", harmonics=0)
     with pytest.raises(ValueError, match="amplitude_bound"):
         solve_gait_ipopt(posture, "power", amplitude_bound=-1.0)
+    with pytest.raises(ValueError, match="restarts"):
+        solve_gait_ipopt(posture, "power", restarts=-1)
     with pytest.raises(ValueError, match="unknown starts"):
         solve_gait_ipopt(posture, "power", starts=("sideways",))
     with pytest.raises(GaitError):

@@ -46,7 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --model nonlinear: comma-separated starts (frequency-scaled, large-slow, asymmetric, "
                         "amplitude; default: the solver's)")
     p.add_argument("--max-iter", type=int, default=None,
-                   help=f"with --model nonlinear: IPOPT iterations per start and exchange round, 1..{MAX_ITER} (default 1500, the convergence study's)")
+                   help=f"with --model nonlinear: IPOPT iterations per start and exchange round, 1..{MAX_ITER} "
+                        "(default 1500, the convergence study's); an end stopped by this limit is solved again "
+                        "from itself, up to twice")
     p.add_argument("--joint-limit", type=float, default=None, metavar="RAD",
                    help="with --model nonlinear: max |phi_j| in rad, in (0, pi] (default 0.9 pi, the env's)")
     p.add_argument("--contact-clearance", type=float, default=None, metavar="M",

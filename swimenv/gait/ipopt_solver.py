@@ -621,7 +621,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                      points: int | None = None, constraint_points: int | None = None, check_points: int = 2048,
                      select_margin: float = 0.3, max_iter: int = 1500, max_cpu_time: float = 600.0,
                      tol: float = 1e-9, steady_velocity: bool = False, print_level: int = 0,
-                     mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None) -> IpoptSolution:
+                     mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None,
+                     restarts: int = 2) -> IpoptSolution:
     """The least-cost K-harmonic periodic gait under the task's rules, by IPOPT (module docstring).
 
     :param posture: a :class:`~swimenv.model.posture.NominalPosture`.
@@ -650,6 +651,10 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
     :param omega_bounds: (low, high) rad/s, 0 < low <= high: the frequency confined to this range (low ==
         high: the least-cost gait at that frequency; a bound the optimum sits on counts as an active
         constraint in ``kkt_residual``). None (default): free.
+    :param restarts: an admissible end whose KKT residual is above :data:`KKT_TARGET` (an iteration or
+        time limit) is solved again from itself, with a small first barrier (``mu_init=1e-6``), up to this
+        many times; the certified or, failing that, the least-residual end is returned (session 7: the
+        K = 2 Jellyfish power solve stopped at KKT 1.2e-2 after 231 s and certified from its end in 129 s).
     :raises UnreachableTargetError: no start reaches an admissible point at the target speed.
     """
     from swimenv.gait.solver import _as_bilinear, mirror_map
@@ -674,6 +679,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
     K = int(harmonics)
     if K < 1:
         raise ValueError(f"harmonics must be an integer >= 1, got {harmonics!r}")
+    if int(restarts) != restarts or restarts < 0:
+        raise ValueError(f"restarts must be an integer >= 0, got {restarts!r}")
     if symmetric and mirror_map(posture.eta) is None:
         raise GaitError("symmetric=True needs a mirror-symmetric posture (e.g. the U posture)")
     unknown = set(starts) - {"frequency-scaled", "large-slow", "asymmetric", "amplitude"}
@@ -766,12 +773,28 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
         start=name, starts=tuple(ends), tau=prob.tau.copy(), alpha=st.alpha.copy(), rate=st.rate.copy(),
         v=st.v.copy(), u=st.u.copy(), solve_seconds=time.perf_counter() - t0)
     mult = mu0 * c_scale / abs(target)  # d C* / d target (cost units per m/s)
-    return IpoptSolution(gait=gait, status=run.status, iterations=run.iterations, rounds=run.rounds,
+    sol = IpoptSolution(gait=gait, status=run.status, iterations=run.iterations, rounds=run.rounds,
                          n_constraints=int(run.g.size), dual_infeasibility=run.inf_du, primal_infeasibility=run.inf_pr,
                          barrier=run.mu, complementarity=compl, kkt_residual=kkt, kkt_programme=kkt_p,
                          speed_multiplier=float(mult), admissible_400=a400, admissible_2048=a2048,
                          rule_margin=float(run.rules_rows.safety), start=name,
                          starts=tuple(ends), solve_seconds=time.perf_counter() - t0)
+    if kkt > KKT_TARGET and int(restarts) > 0:  # an iteration / time limit: again from its own end
+        try:
+            again = solve_gait_ipopt(posture, cost, target_speed=target, dynamics=dynamics, harmonics=K, rules=rules,
+                                     amplitude_bound=amplitude_bound, symmetric=symmetric,
+                                     initial=[(f"{name} end (KKT {kkt:.1e})", ph, w)], perturbed_starts=0,
+                                     points=points, constraint_points=constraint_points, check_points=check_points,
+                                     select_margin=select_margin, max_iter=max_iter, max_cpu_time=max_cpu_time,
+                                     tol=tol, steady_velocity=steady_velocity, print_level=print_level, mu_init=1e-6,
+                                     omega_bounds=omega_bounds, restarts=int(restarts) - 1)
+        except (UnreachableTargetError, PeriodicSolveError):
+            again = None
+        if again is not None and again.kkt_residual < kkt:
+            sol = replace(again, starts=tuple(ends) + again.starts, solve_seconds=time.perf_counter() - t0,
+                          gait=replace(again.gait, starts=tuple(ends) + again.gait.starts,
+                                       solve_seconds=time.perf_counter() - t0))
+    return sol
 
 
 def solve_in_k(posture, cost: str | Cost, k_max: int, *, gain_stop: float | None = 0.01, **kwargs) -> list:
