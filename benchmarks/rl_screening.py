@@ -202,6 +202,11 @@ LEVERS: dict[str, Lever] = {
     "j-v1-w50-nowarm": Lever("j-v1-w50 with speed_warmup 0 (the speed term counts from the start, as in v0)",
                              (*_A, "--env-kwarg", "w_speed=50", "--env-kwarg", "speed_warmup=0"),
                              env_id="swimenv/Jellyfish-v1"),
+    # the j levers measured first (2 seeds each, no better than h-v1); f-ep6 swims on -v0 with 6 s episodes,
+    # so the one difference left between a on -v0 and on -v1 is the penalty's shape: linear or quadratic
+    "j-v0-exact": Lever("a on swimenv/Jellyfish-v0 with the exact penalty at w_speed 50 (speed_penalty=exact): "
+                        "v0's episode, average and no warm-up, v1's penalty shape",
+                        (*_A, "--env-kwarg", "speed_penalty=exact", "--env-kwarg", "w_speed=50")),
 }
 
 
