@@ -244,7 +244,9 @@ def omega_path(cell: str, k: int, omegas: tuple[float, ...]) -> None:
     posture = make_posture(posture_name, BodyParams(), SPEED)
     res = load(OUT_JSON)
     entry = res["cells"][cell]
-    prev = next(r for r in entry["rows"] if r.get("K") == k - 1 and "cost" in r)
+    prev = next((r for r in entry["rows"] if r.get("K") == k - 1 and "cost" in r), None)
+    if prev is None:
+        raise SystemExit(f"{cell} has no K = {k - 1} row to start from: solve it first")
     path = entry.setdefault("omega_path", {}).setdefault(f"K{k}", [])
     start = [(f"K={k - 1} optimum", phasors_of(prev), prev["omega"])]
     n_pert = 1
@@ -458,10 +460,16 @@ def main() -> None:
     if unknown:
         raise SystemExit(f"unknown cells {unknown}; choose from {list(CELLS)}")
     if a.omega_path:
-        k, ws = a.omega_path.split(":")
+        try:
+            k_txt, ws = a.omega_path.split(":")
+            k, omegas = int(k_txt), tuple(float(w) for w in ws.split(","))
+        except ValueError:
+            ap.error(f"--omega-path must be K:W1,W2,... (K >= 2, W in rad/s > 0), got {a.omega_path!r}")
+        if k < 2 or not all(w > 0 for w in omegas):
+            ap.error(f"--omega-path must be K:W1,W2,... (K >= 2, W in rad/s > 0), got {a.omega_path!r}")
         if len(cells) != 1:
-            raise SystemExit("--omega-path needs one cell (--cells)")
-        omega_path(cells[0], int(k), tuple(float(w) for w in ws.split(",")))
+            ap.error("--omega-path needs exactly one cell (--cells)")
+        omega_path(cells[0], k, omegas)
     elif not a.render:
         if a.curve:
             curve(cells, tuple(t.strip() for t in a.curve_labels.split(",")))

@@ -138,17 +138,20 @@ def test_frequency_bounds(posture, k1):
 
 def test_restart_from_an_uncertified_end(posture, k1):
     """An end stopped by ``max_iter`` is solved again from itself (``restarts``): from a start 3 % off in
-    amplitude and 5 % in frequency, 30 iterations a round stop at KKT 3e-2 (measured) with
-    ``restarts=0``; one restart from that end reaches the K = 1 optimum (9.7e-8 measured) and says so in
-    its start's name; its cost is the optimum's to 1e-7."""
+    amplitude and 5 % in frequency, 30 iterations a round stopped at KKT 3e-2 with ``restarts=0`` in one
+    measurement (and certified in another run: the iterates depend on the BLAS threads), and one restart
+    from that end reached the K = 1 optimum at 9.7e-8. Whichever the first solve does, ``restarts=1``
+    must return a certified point at the optimum's cost (1e-7), and it restarts exactly when the
+    first solve stopped uncertified (its start's name and its two recorded ends say so)."""
     start = [("near the optimum", 1.03 * k1.gait.joint_phasors, 0.95 * k1.omega)]
     stopped = solve_gait_ipopt(posture, "power", initial=start, max_iter=30, restarts=0)
-    if stopped.kkt_residual <= KKT_TARGET:
-        pytest.skip("30 iterations certified this start here: the limit does not bite")
     again = solve_gait_ipopt(posture, "power", initial=start, max_iter=30, restarts=1)
     assert again.kkt_residual <= KKT_TARGET and again.admissible_2048.admissible
-    assert "end (KKT" in again.start and len(again.starts) == 2
     assert again.mean_cost == pytest.approx(k1.mean_cost, rel=1e-7)
+    if stopped.kkt_residual > KKT_TARGET:
+        assert "end (KKT" in again.start and len(again.starts) == 2
+    else:
+        assert again.start == stopped.start and len(again.starts) == 1
 
 
 def test_bad_input(posture):
