@@ -276,24 +276,22 @@ def omega_path(cell: str, k: int, omegas: tuple[float, ...]) -> None:
         return
     best = min(ends, key=lambda r: r["cost"])
     init = [(f"K={k} at omega {best['omega_fixed']:g} (frequency path)", phasors_of(best), best["omega"])]
-    for _round in range(3):
-        sol = solve_gait_ipopt(posture, cost, harmonics=k, rules=rules_of(cell), dynamics=dynamics_of(cell),
-                               initial=init, perturbed_starts=0, mu_init=1e-6, **SOLVE)
-        r = record(sol)
-        r["omega_fixed"] = None
-        path.append(r)
+    # the library re-solves an uncertified end from itself (solve_gait_ipopt's restarts)
+    sol = solve_gait_ipopt(posture, cost, harmonics=k, rules=rules_of(cell), dynamics=dynamics_of(cell),
+                           initial=init, perturbed_starts=0, mu_init=1e-6, **SOLVE)
+    r = record(sol)
+    r["omega_fixed"] = None
+    path.append(r)
+    save(OUT_JSON, res)
+    log(cell, k, f"free: cost {r['cost']:.6g} omega {r['omega']:.4g} KKT {r['kkt_residual']:.2g} "
+        f"admissible {r['admissible_2048']} {r['seconds']:.0f} s")
+    if r["kkt_residual"] <= KKT_TARGET and r["admissible_2048"]:
+        rows = entry["rows"]
+        while rows and (rows[-1].get("K", 0) >= k):
+            rows.pop()
+        if rows and rows[-1].get("K") == k - 1:
+            rows.append(r)
         save(OUT_JSON, res)
-        log(cell, k, f"free: cost {r['cost']:.6g} omega {r['omega']:.4g} KKT {r['kkt_residual']:.2g} "
-            f"admissible {r['admissible_2048']} {r['seconds']:.0f} s")
-        if r["kkt_residual"] <= KKT_TARGET and r["admissible_2048"]:
-            rows = entry["rows"]
-            while rows and (rows[-1].get("K", 0) >= k):
-                rows.pop()
-            if rows and rows[-1].get("K") == k - 1:
-                rows.append(r)
-            save(OUT_JSON, res)
-            return
-        init = [(f"K={k} free end", phasors_of(r), r["omega"])]
 
 
 def best_row(rows: list[dict]) -> dict:
