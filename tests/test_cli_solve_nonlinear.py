@@ -13,25 +13,39 @@ def _run(capsys, argv):
     return rc, out.out, out.err
 
 
-def test_solve_nonlinear_json(capsys):
-    # one start keeps the test short (every start ends at the same gait: experiments/nonlinear_optimum.py)
-    rc, out, _ = _run(capsys, ["solve", "--model", "nonlinear", "--cost", "power", "--starts", "frequency-scaled",
-                               "--json"])
+# A 6-link straight body keeps the solves short (3-4 s against ~40 s for the 18-link Jellyfish, whose
+# K = 1 optimum tests/test_ipopt_solver.py checks against SLSQP's 0.6512 mW); one start, as every start
+# ends at the same gait (experiments/nonlinear_optimum.py).
+SMALL = ["--links", "6", "--posture", "straight", "--starts", "frequency-scaled"]
+
+
+@pytest.fixture(scope="module")
+def small_json():
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["solve", "--model", "nonlinear", "--cost", "power", *SMALL, "--json"])
+    return rc, json.loads(buf.getvalue())
+
+
+def test_solve_nonlinear_json(small_json):
+    rc, d = small_json
     assert rc == 0
-    d = json.loads(out)
     # today's keys are kept
     for key in ("cost", "posture", "links", "speed", "actuated", "amplitude_bound", "symmetric", "omega", "period",
                 "mean_cost", "lam", "beta", "one_minus_beta", "bound_active", "amplitude_sq", "mirror_symmetric",
                 "constraint_residual", "v_bilinear", "v_nonlinear", "vy_bilinear", "vy_nonlinear", "torque_phasor",
                 "theta_phasor", "solve_seconds"):
         assert key in d, key
-    assert d["model"] == "nonlinear" and d["harmonics"] == 1
-    assert len(d["joint_phasors"]) == 1 and len(d["joint_phasors"][0]) == 17 and len(d["joint_phasors"][0][0]) == 2
+    assert d["model"] == "nonlinear" and d["harmonics"] == 1 and d["links"] == 6 and d["posture"] == "straight"
+    assert len(d["joint_phasors"]) == 1 and len(d["joint_phasors"][0]) == 5 and len(d["joint_phasors"][0][0]) == 2
     # the periodic-mean velocity of the optimised gait meets the target to 0.1 %
     assert d["v_nonlinear"] == pytest.approx(-0.1, rel=1e-3)
-    assert d["mean_cost"] < 0.660e-3  # below the crude search of issue 10
-    assert d["kkt_residual"] < 1e-4 and d["solve_seconds"] > 0
-    assert d["amplitude_bound"] is None  # off by default for this model
+    # the issue's bar: a KKT point, admissible on 400 instants a period
+    assert d["kkt_residual"] <= 1e-6 and d["admissible_400"] is True and d["solve_seconds"] > 0
+    assert d["amplitude_bound"] is None and d["bound_active"] is False  # off by default for this model
 
 
 def test_solve_bilinear_has_new_keys(capsys):
@@ -41,16 +55,23 @@ def test_solve_bilinear_has_new_keys(capsys):
     assert len(d["joint_phasors"][0]) == 17
 
 
-def test_solve_nonlinear_text(capsys):
-    rc, out, _ = _run(capsys, ["solve", "--model", "nonlinear", "--amplitude-bound", "10", "--starts",
-                               "frequency-scaled"])
-    assert rc == 0 and "least-cost power gait" in out and "KKT residual" in out
+def test_solve_nonlinear_text(capsys, small_json):
+    """The text report with an amplitude bound the optimum does not reach (its ||theta_hat||^2 is 2.5 rad^2):
+    the same KKT point as the unbounded JSON solve, so the printed cost and frequency are the JSON's."""
+    _, d = small_json
+    assert d["amplitude_sq"] < 10 * 0.9
+    rc, out, _ = _run(capsys, ["solve", "--model", "nonlinear", "--amplitude-bound", "10", *SMALL])
+    assert rc == 0 and "least-cost power gait" in out and "KKT residual" in out and "||theta_hat||^2 <= 10" in out
+    cost = float(out.split("mean cost = ")[1].split()[0])
+    omega = float(out.split("omega = ")[1].split()[0])
+    # printed to 6 significant digits; IPOPT stops both solves at KKT <= 1e-6 (relative agreement ~1e-8)
+    assert cost == pytest.approx(d["mean_cost"], rel=1e-5)
+    assert omega == pytest.approx(d["omega"], rel=1e-5)
 
 
 @pytest.mark.parametrize("argv, match", [
-    # a stroke of ||theta_hat||^2 <= 0.01 does not reach -0.1 m/s within 10 SLSQP steps
-    (["solve", "--model", "nonlinear", "--amplitude-bound", "0.01", "--starts", "frequency-scaled", "--max-iter", "10"],
-     "target_speed"),
+    # a stroke of ||theta_hat||^2 <= 0.01 does not reach -0.1 m/s within 10 IPOPT iterations
+    (["solve", "--model", "nonlinear", "--amplitude-bound", "0.01", *SMALL, "--max-iter", "10"], "target_speed"),
     (["solve", "--model", "nonlinear", "--starts", "sideways"], "unknown starts"),
     (["solve", "--model", "nonlinear", "--actuated", "odd"], "every joint actuated"),
     (["solve", "--model", "nonlinear", "--harmonics", "0"], "--harmonics"),
