@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
+
+import pytest  # pytest itself loads no numpy
 
 # One BLAS / OpenMP thread, set before numpy or torch loads (the libraries read these once): a second
 # OpenBLAS thread slows this project's small kernels, and two torch threads on CI's 2 cores make the
 # trainings in the tests fight each other. A value the caller exported is kept.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
-from pathlib import Path
-
-import pytest
+NUMPY_LOADED_BEFORE_THE_THREAD_SETTING = "numpy" in sys.modules  # tests/test_repository.py: must stay False
 
 REPO = Path(__file__).resolve().parents[1]
 

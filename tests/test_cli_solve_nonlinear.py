@@ -82,3 +82,45 @@ def test_solve_nonlinear_errors_one_line_exit_2(capsys, argv, match):
     rc, _out, err = _run(capsys, argv)
     assert rc == 2
     assert match in err and err.count("\n") == 1
+
+
+def test_start_from_a_record_continues_in_k(small_json, tmp_path, capsys):
+    """``--start-from`` a K = 1 record with ``--harmonics 2``: the record's gait padded with a zero second
+    harmonic, solved alone. On this body no rule binds (peak joint 0.78 rad against 2.83, closest links
+    17.9 mm against 8.9), and the K = 2 KKT point is the K = 1 optimum (measured: equal to 1e-15)."""
+    _, d1 = small_json
+    assert d1["peak_joint_angle"] < 0.5 * d1["joint_limit"] and d1["min_clearance"] > 1.5 * d1["contact_clearance"]
+    f = tmp_path / "k1.json"
+    f.write_text(json.dumps(d1))
+    rc, out, _ = _run(capsys, ["solve", "--model", "nonlinear", "--links", "6", "--posture", "straight",
+                               "--harmonics", "2", "--start-from", str(f), "--json"])
+    d2 = json.loads(out)
+    assert rc == 0 and d2["harmonics"] == 2 and len(d2["joint_phasors"]) == 2
+    assert d2["kkt_residual"] <= 1e-6 and d2["admissible_400"] is True
+    assert d2["mean_cost"] == pytest.approx(d1["mean_cost"], rel=1e-8)
+    assert d2["start"].startswith("k1.json (K=1")
+
+
+@pytest.mark.parametrize("content, extra, match", [
+    (None, [], "cannot read a JSON object"),
+    ("[1, 2]", [], "has no joint_phasors and omega"),
+    ('{"joint_phasors": [[[0, 0]]], "omega": 20}', [], "has 1 joint phasors a harmonic; this body has 5 joints"),
+    ('{"joint_phasors": [[[0, 0], [0, 0], [0, 0], [0, 0], [0, 0]], [[0, 0], [0, 0], [0, 0], [0, 0], [0, 0]]], '
+     '"omega": 20}', [], "has 2 harmonics, more than --harmonics 1"),
+    ('{"joint_phasors": [[[0, 0], [0, 0], [0, 0], [0, 0], [0, 0]]], "omega": -1}', [], "omega must be"),
+    ('{"joint_phasors": [["a", 0]], "omega": 20}', [], "rows of [re, im] pairs"),
+    ('{"joint_phasors": [[[0, 0], [0, 0], [0, 0], [0, 0], [0, 0]]], "omega": 20}', ["--starts", "amplitude"],
+     "exclude each other"),
+])
+def test_start_from_bad_files_one_line_exit_2(tmp_path, capsys, content, extra, match):
+    f = tmp_path / "start.json"
+    if content is not None:
+        f.write_text(content)
+    rc, _out, err = _run(capsys, ["solve", "--model", "nonlinear", "--links", "6", "--posture", "straight",
+                                  "--start-from", str(f), *extra])
+    assert rc == 2 and match in err and err.count("\n") == 1
+
+
+def test_start_from_needs_the_nonlinear_model(tmp_path, capsys):
+    rc, _out, err = _run(capsys, ["solve", "--start-from", str(tmp_path / "x.json")])
+    assert rc == 2 and "--start-from applies only with --model nonlinear" in err

@@ -8,6 +8,7 @@ records and its final policy (``model.zip`` + ``model.vecnormalize.pkl``).
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -66,3 +67,12 @@ def test_no_committed_zip_or_json_holds_an_absolute_path():
         if found:
             bad.append((rel, found[:2]))
     assert not bad, f"absolute paths in committed records (write paths relative to the run or repo): {bad}"
+
+
+def test_the_suite_runs_numpy_with_one_blas_thread():
+    """tests/conftest.py sets OPENBLAS_NUM_THREADS=1 before numpy loads (OpenBLAS reads it once, at load): with
+    two threads the suite took 760 s on CI's 2 cores (17 min of CPU), with one 529 s beside a training."""
+    import conftest
+
+    assert conftest.NUMPY_LOADED_BEFORE_THE_THREAD_SETTING is False
+    assert "OPENBLAS_NUM_THREADS" in os.environ  # "1", or the value the caller exported

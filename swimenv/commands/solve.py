@@ -45,6 +45,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--starts", default=None,
                    help="with --model nonlinear: comma-separated starts (frequency-scaled, large-slow, asymmetric, "
                         "amplitude; default: the solver's)")
+    p.add_argument("--start-from", default=None, metavar="JSON",
+                   help="with --model nonlinear: start from the gait of this file (a `swimenv solve --json` record, "
+                        "or any JSON object with joint_phasors [[[re, im] per joint] per harmonic] and omega) instead "
+                        "of the one-harmonic starts; fewer harmonics than K are padded with zeros (continuation in "
+                        "K: solve K = 2 from K = 1's record, then K = 3 from K = 2's, ...)")
     p.add_argument("--max-iter", type=int, default=None,
                    help=f"with --model nonlinear: IPOPT iterations per start and exchange round, 1..{MAX_ITER} "
                         "(default 1500, the convergence study's); an end stopped by this limit is solved again "
@@ -123,14 +128,16 @@ def solve_record(posture, cost: str, bound: float | None, symmetric: bool, *, ve
 
 
 def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *, harmonics: int = 1,
-                     dynamics: str = "nonlinear", rules=None, starts=None, max_iter: int = 1500) -> dict:
+                     dynamics: str = "nonlinear", rules=None, starts=None, max_iter: int = 1500,
+                     initial=None) -> dict:
     """Solve the nonlinear-model gait and return the JSON record of ``swimenv solve --model nonlinear``.
 
     Keys of the bilinear record that have no meaning here (lam, beta, one_minus_beta) are None;
     ``amplitude_sq`` is the amplitude 2 mean |vartheta - mean vartheta|^2, ``constraint_residual`` the
     relative speed error, ``torque_phasor`` / ``theta_phasor`` the first harmonics of u(t) and theta(t),
     ``v_nonlinear`` the periodic-mean velocity of the optimised gait on eq. (1) and ``v_bilinear`` that of
-    the same joint angles on eq. (3) (each swapped when ``dynamics="bilinear"``).
+    the same joint angles on eq. (3) (each swapped when ``dynamics="bilinear"``). ``initial``: one start
+    (name, phasors (K', l), omega) with K' <= K, solved alone (no perturbed copies), instead of ``starts``.
     """
     from swimenv.gait.ipopt_solver import ONE_HARMONIC_STARTS, solve_gait_ipopt
     from swimenv.gait.periodic import PeriodicProblem
@@ -139,9 +146,11 @@ def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *
 
     bm = _as_bilinear(posture)
     # IPOPT on the collocation programme; K > 1 by continuation in K from the K = 1 optimum
+    extra = {} if initial is None else {"initial": [initial], "perturbed_starts": 0}
     sol = solve_gait_ipopt(posture, cost, harmonics=harmonics, dynamics=dynamics, rules=rules,
                            amplitude_bound=bound, symmetric=symmetric,
-                           starts=ONE_HARMONIC_STARTS if starts is None else tuple(starts), max_iter=max_iter)
+                           starts=ONE_HARMONIC_STARTS if starts is None else tuple(starts), max_iter=max_iter,
+                           **extra)
     g = sol.gait
     other = "bilinear" if dynamics == "nonlinear" else "nonlinear"
     prob = PeriodicProblem(Chain(posture.body), posture.eta, cost, harmonics=g.harmonics, dynamics=other, bilinear=bm)
@@ -217,7 +226,8 @@ def run(args: argparse.Namespace) -> int:
         given = [flag for flag, on in (("--harmonics", args.harmonics != 1), ("--dynamics", args.dynamics != "nonlinear"),
                                        ("--joint-limit", args.joint_limit is not None),
                                        ("--contact-clearance", args.contact_clearance is not None),
-                                       ("--starts", args.starts is not None), ("--max-iter", args.max_iter is not None))
+                                       ("--starts", args.starts is not None), ("--max-iter", args.max_iter is not None),
+                                       ("--start-from", args.start_from is not None))
                  if on]
         if given:
             raise ValueError(f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} only with --model "
@@ -233,6 +243,9 @@ def run(args: argparse.Namespace) -> int:
         starts = tuple(tok.strip() for tok in str(args.starts).split(",") if tok.strip())
         if not starts:
             raise ValueError(f"--starts must name at least one start, got {args.starts!r}")
+    if args.start_from is not None and args.starts is not None:
+        raise ValueError("--start-from and --starts exclude each other: the file's gait replaces the one-harmonic starts")
+    initial = None if args.start_from is None else read_start(args.start_from, args.harmonics, args.links - 1)
     body = BodyParams(n_links=args.links, actuated=args.actuated)
     posture = make_posture(args.posture, body, args.speed)
     if nonlinear:
@@ -241,7 +254,8 @@ def run(args: argparse.Namespace) -> int:
         jl = DEFAULT_JOINT_LIMIT if args.joint_limit is None else args.joint_limit
         rules = TaskRules(joint_limit=jl, contact_clearance=args.contact_clearance)
         rec = nonlinear_record(posture, cost, bound, args.symmetric, harmonics=args.harmonics,
-                               dynamics=args.dynamics, rules=rules, starts=starts, max_iter=max_iter)
+                               dynamics=args.dynamics, rules=rules, starts=starts, max_iter=max_iter,
+                               initial=initial)
     else:
         rec = solve_record(posture, cost, bound, args.symmetric)
         rec = {"model": "bilinear", "harmonics": 1, **rec,
@@ -274,6 +288,41 @@ def run(args: argparse.Namespace) -> int:
     print(f"  enforced-gait v_x: bilinear {1e3 * rec['v_bilinear']:.2f} mm/s, nonlinear {1e3 * rec['v_nonlinear']:.2f} mm/s")
     print(f"  solve time {1e3 * rec['solve_seconds']:.1f} ms")
     return 0
+
+
+def read_start(path: str, harmonics: int, n_joints: int) -> tuple[str, np.ndarray, float]:
+    """The start (name, joint phasors (K', n_joints) complex, omega) of ``--start-from``: a JSON object with
+    ``joint_phasors`` (K' rows of n_joints [re, im] pairs, K' <= ``harmonics``) and ``omega`` (rad/s, > 0).
+
+    :raises ValueError: a file that cannot be read, or whose gait does not fit the problem (one line, naming
+        the file and what to fix).
+    """
+    from pathlib import Path
+
+    try:
+        rec = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"--start-from: cannot read a JSON object from {path!r} ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0] if str(e) else ''})") from None
+    if not isinstance(rec, dict) or "joint_phasors" not in rec or "omega" not in rec:
+        raise ValueError(f"--start-from: {path!r} has no joint_phasors and omega (write it with swimenv solve "
+                         "--model nonlinear --json)")
+    try:
+        ph = np.array([[complex(float(a), float(b)) for a, b in row] for row in rec["joint_phasors"]])
+        omega = float(rec["omega"])
+    except (TypeError, ValueError):
+        raise ValueError(f"--start-from: {path!r}: joint_phasors must be rows of [re, im] pairs and omega a "
+                         "number") from None
+    if ph.ndim != 2 or ph.shape[0] < 1 or not np.all(np.isfinite(ph)):
+        raise ValueError(f"--start-from: {path!r}: joint_phasors must be 1 or more rows of finite [re, im] pairs")
+    if ph.shape[1] != n_joints:
+        raise ValueError(f"--start-from: {path!r} has {ph.shape[1]} joint phasors a harmonic; this body has {n_joints} joints "
+                         f"(--links {n_joints + 1})")
+    if ph.shape[0] > harmonics:
+        raise ValueError(f"--start-from: {path!r} has {ph.shape[0]} harmonics, more than --harmonics {harmonics}")
+    if not (np.isfinite(omega) and omega > 0):
+        raise ValueError(f"--start-from: {path!r}: omega must be a finite frequency > 0 rad/s, got {rec['omega']!r}")
+    return f"{Path(path).name} (K={ph.shape[0]}, omega {omega:.4g})", ph, omega
 
 
 def rec_theta(rec: dict) -> np.ndarray:
