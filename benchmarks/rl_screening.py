@@ -207,6 +207,9 @@ LEVERS: dict[str, Lever] = {
     "j-v0-exact": Lever("a on swimenv/Jellyfish-v0 with the exact penalty at w_speed 50 (speed_penalty=exact): "
                         "v0's episode, average and no warm-up, v1's penalty shape",
                         (*_A, "--env-kwarg", "speed_penalty=exact", "--env-kwarg", "w_speed=50")),
+    # a's seed 0 run resumed from its 1M checkpoint to 3M (the same command, budget 3M), kept apart so that
+    # a's row stays the 1M x 3 seeds
+    "a-3m": Lever("a with a 3M budget (seed 0: a's 1M run resumed to 3M)", _A),
     # a's seed 0 resumed past 1M (-86.8 mm/s at 2.02x) fell to no stroke at 1.32M and swam -17 ... -43 mm/s
     # up to 1.6M: PPO's constant step size does not settle. rl-zoo's remedy is a linearly decaying one.
     "k-lin": Lever("a with the learning rate decaying linearly to 0 over the budget (rl-zoo's lin_3e-4)",
