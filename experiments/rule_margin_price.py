@@ -88,7 +88,7 @@ def main(cfg: Config = Config()) -> dict:
         start = [(f"margin {1e3 * d:g} mm optimum", g.joint_phasors, g.omega)]
         print(f"margin {1e3 * d:g} mm: {1e3 * sol.mean_cost:.5f} mW ({sol.mean_cost / cost:.4f} x), "
               f"omega {sol.omega:.3f}, KKT {sol.kkt_residual:.1e}", flush=True)
-    res = {"config": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+    res = {"config": {k: (str(v.relative_to(REPO)) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
            "clearance_mm": 1e3 * c0, "optimum": {"cost_mW": 1e3 * cost, "omega": w,
                                                  "min_clearance_mm": 1e3 * base.min_clearance},
            "scaled": scaled, "priced": priced}
