@@ -214,6 +214,14 @@ LEVERS: dict[str, Lever] = {
     # up to 1.6M: PPO's constant step size does not settle. rl-zoo's remedy is a linearly decaying one.
     "k-lin": Lever("a with the learning rate decaying linearly to 0 over the budget (rl-zoo's lin_3e-4)",
                    (*_A, "--hyper", "learning_rate=lin_3e-4")),
+    # experiments/servo_interface_floor.py: the optimum's own set points, held for a decision, swim it at
+    # 0.650 mW up to 12.5 ms and end by self-contact from 15 ms (a's 20 ms cannot carry the optimum)
+    # k-lin's seed 0 swam -101 ... -107 mm/s in its 2 s evaluations from 640k on, and every 6 s evaluation
+    # episode of its final policy ended early: trained on 2 s episodes, it never met t > 2 s
+    "l-dt12": Lever("k-lin with decisions every 12.5 ms, the longest period at which the servo interface carries "
+                    "the optimum (gamma, gae_lambda, n_steps translated to a's seconds), and 6 s episodes (the "
+                    "evaluation's)",
+                    (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg", "episode_seconds=6")),
 }
 
 

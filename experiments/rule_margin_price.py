@@ -38,6 +38,11 @@ from swimenv.model.contact import TaskRules  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 
 
+def _rel(p: Path) -> str:
+    """``p`` relative to the repository when inside it (a committed record holds no absolute path)."""
+    return str(p.relative_to(REPO)) if p.is_relative_to(REPO) else str(p)
+
+
 @dataclass(frozen=True)
 class Config:
     """The measurement.
@@ -88,7 +93,7 @@ def main(cfg: Config = Config()) -> dict:
         start = [(f"margin {1e3 * d:g} mm optimum", g.joint_phasors, g.omega)]
         print(f"margin {1e3 * d:g} mm: {1e3 * sol.mean_cost:.5f} mW ({sol.mean_cost / cost:.4f} x), "
               f"omega {sol.omega:.3f}, KKT {sol.kkt_residual:.1e}", flush=True)
-    res = {"config": {k: (str(v.relative_to(REPO)) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+    res = {"config": {k: (_rel(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
            "clearance_mm": 1e3 * c0, "optimum": {"cost_mW": 1e3 * cost, "omega": w,
                                                  "min_clearance_mm": 1e3 * base.min_clearance},
            "scaled": scaled, "priced": priced}

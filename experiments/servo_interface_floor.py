@@ -24,6 +24,11 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
+def _rel(p: Path) -> str:
+    """``p`` relative to the repository when inside it (a committed record holds no absolute path)."""
+    return str(p.relative_to(REPO)) if p.is_relative_to(REPO) else str(p)
+
+
 @dataclass(frozen=True)
 class Config:
     """The measurement.
@@ -61,7 +66,7 @@ def main(cfg: Config = Config()) -> list[dict]:
         rows.append(row)
         print(row, flush=True)
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
-    res = {"config": {k: (str(v.relative_to(REPO)) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
+    res = {"config": {k: (_rel(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
            "rows": rows}
     cfg.out.with_suffix(".json").write_text(json.dumps(res, indent=1) + "\n")
     lines = ["# The K = 1 optimum through the servo interface (nonlinear Jellyfish power, `servo_margin=4`)", "",
