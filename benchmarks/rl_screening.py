@@ -222,6 +222,11 @@ LEVERS: dict[str, Lever] = {
                     "the optimum (gamma, gae_lambda, n_steps translated to a's seconds), and 6 s episodes (the "
                     "evaluation's)",
                     (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg", "episode_seconds=6")),
+    # l-dt12's seed 0 swam at 2.5-2.9x from 400k on, at the fast strokes of a's agents; the clock makes the
+    # optimum's 25 rad/s stroke a linear function of the observation
+    "l-dt12-clock": Lever("l-dt12 + phase_clock=gait (sin, cos of the optimal gait's clock in the observation)",
+                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                           "episode_seconds=6", "--env-kwarg", "phase_clock=gait")),
 }
 
 
