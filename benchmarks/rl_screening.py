@@ -563,6 +563,33 @@ def _msd(xs: list[float]) -> tuple[float, float]:
     return m, math.sqrt(sum((x - m) ** 2 for x in xs) / len(xs))
 
 
+# the envs' default decision periods by action mode (swimenv.envs.swimmer: control_dt)
+_DEFAULT_DT = {"torque": 1e-3, "servo": 5e-3, "oscillator": 0.02}
+
+
+def _mode(run: Path) -> str | None:
+    """The run's action mode (its run.json), None without a record."""
+    p = run / "run.json"
+    if not p.exists():
+        return None
+    rec = json.loads(p.read_text())
+    return (rec.get("env_kwargs") or {}).get("action_mode", rec.get("mode", "torque"))
+
+
+def _decision_period(run: Path) -> float | None:
+    """The run's decision period (s) from its run.json: its env's control_dt, else the mode's default;
+    None for the per-stroke gait mode (one decision a stroke) or a run without a record."""
+    p = run / "run.json"
+    if not p.exists():
+        return None
+    rec = json.loads(p.read_text())
+    kw = rec.get("env_kwargs") or {}
+    mode = kw.get("action_mode", rec.get("mode", "torque"))
+    if "control_dt" in kw:
+        return float(kw["control_dt"])
+    return _DEFAULT_DT.get(mode)
+
+
 def collect(cfg: Config) -> list[dict]:
     """One row per lever with at least one evaluated run."""
     rows = []
@@ -576,7 +603,12 @@ def collect(cfg: Config) -> list[dict]:
             fin = [r for r in curve if math.isfinite(r["v_x"])]
             best = min(fin, key=lambda r: r["v_x"]) if fin else None
             at = [r for r in curve if r["timesteps"] <= cfg.compare_at]
+            dt = _decision_period(d)
+            f = ev.get("gait_frequency")
             seeds.append({"seed": int(d.name[4:]), "v_x": ev["v_x"], "v_x_sd": ev.get("v_x_sd"),
+                          "control_dt": dt, "mode": _mode(d),
+                          "decisions_per_stroke": (2 * math.pi / (f * dt) if dt and f and math.isfinite(f) and f > 0
+                                                   else None),
                           "mean_cost": ev["mean_cost"], "terminated_rate": ev["terminated_rate"],
                           "success_rate": ev["success_rate"], "gait_frequency": ev.get("gait_frequency"),
                           "train_ended_early": _training_ended_early(d), "steps": res["num_timesteps"],
@@ -638,6 +670,18 @@ def write_table(cfg: Config, rows: list[dict]) -> str:
             f"{cfg.eval_seed + cfg.eval_episodes - 1}), metrics after {cfg.transient:g} s. Yardstick: the K = 1 "
             f"optimum, {1e3 * cfg.optimum_cost:.3f} mW at {1e3 * cfg.target_speed:.0f} mm/s.\n"
             f"Made by `python benchmarks/rl_screening.py --report`.\n\n")
+    # the stroke in decisions: a servo policy (no oscillator) makes its stroke as a limit cycle of its own loop
+    strokes = ["| lever | decision period (ms) | gait frequency (rad/s) per seed | decisions per stroke per seed |",
+               "|---|---|---|---|"]
+    for r in rows:
+        ss = [s for s in r["seeds"] if s.get("decisions_per_stroke") and s.get("mode") == "servo"]
+        if ss:
+            strokes.append(f"| {r['lever']} | {1e3 * ss[0]['control_dt']:g} | "
+                           f"{', '.join(_fmt(s['gait_frequency']) for s in ss)} | "
+                           f"{', '.join(_fmt(s['decisions_per_stroke'], 1, 2) for s in ss)} |")
+    text += ("\nThe servo levers' stroke in decisions (the final evaluation's gait frequency omega; 2 pi / (omega x "
+             "decision period)); the K = 1 optimum's stroke, 25.0 rad/s, is 12.6 decisions of 20 ms:\n\n"
+             + "\n".join(strokes) + "\n")
     levers = "\n".join(f"* **{r['lever']}**: {r['about']}" for r in rows)
     cfg.results.parent.mkdir(parents=True, exist_ok=True)
     cfg.results.with_suffix(".md").write_text(head + text + "\n" + levers + "\n")

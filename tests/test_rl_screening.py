@@ -125,3 +125,26 @@ def test_final_evaluation_redone_when_trained_further(scr, tmp_path, monkeypatch
     assert scr.final_evaluation(cfg, "a", 0)["trained_steps"] == 300032 and len(calls) == 1  # reused
     (out / "result.json").write_text(json.dumps({"num_timesteps": 1000448}))
     assert scr.final_evaluation(cfg, "a", 0)["trained_steps"] == 1000448 and len(calls) == 2  # redone
+
+
+def test_the_stroke_in_decisions(scr, tmp_path):
+    """The report's decisions per stroke: 2 pi / (omega dt), dt the run's control_dt or its mode's default."""
+    import json
+    import math
+
+    cfg = scr.Config(runs=tmp_path, results=tmp_path / "out" / "r", figure=tmp_path / "out" / "f.png")
+    for lever, kw, f in (("a", {"action_mode": "servo", "control_dt": 0.02}, 2 * math.pi / 0.1),
+                         ("h-osc", {"action_mode": "oscillator"}, 22.4)):
+        d = tmp_path / lever / "seed0"
+        d.mkdir(parents=True)
+        (d / "run.json").write_text(json.dumps({"env_kwargs": kw, "mode": kw["action_mode"]}))
+        (d / "result.json").write_text(json.dumps({"num_timesteps": 1000, "total_seconds": 10.0}))
+        (d / "evaluation.json").write_text(json.dumps({"v_x": -0.05, "mean_cost": 1e-3, "terminated_rate": 0.0,
+                                                       "success_rate": 1.0, "gait_frequency": f}))
+        (d / "eval.csv").write_text("timesteps,wall_seconds,mean_reward,std_reward,mean_cost,v_x\n")
+    rows = {r["lever"]: r for r in scr.collect(cfg)}
+    assert rows["a"]["seeds"][0]["decisions_per_stroke"] == pytest.approx(5.0, rel=1e-12)  # 100 ms / 20 ms
+    assert rows["h-osc"]["seeds"][0]["control_dt"] == 0.02  # the oscillator's default decision period
+    text = scr.write_table(cfg, list(rows.values()))
+    table = text.split("decisions per stroke per seed |")[1]
+    assert "| a | 20 | 62.8 | 5.00 |" in table and "| h-osc |" not in table  # servo levers only
