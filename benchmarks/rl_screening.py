@@ -567,27 +567,16 @@ def _msd(xs: list[float]) -> tuple[float, float]:
 _DEFAULT_DT = {"torque": 1e-3, "servo": 5e-3, "oscillator": 0.02}
 
 
-def _mode(run: Path) -> str | None:
-    """The run's action mode (its run.json), None without a record."""
+def _interface(run: Path) -> tuple[str | None, float | None]:
+    """(action mode, decision period in s) of a run from its run.json: the env's control_dt, else the mode's
+    default; (None, None) without a record."""
     p = run / "run.json"
     if not p.exists():
-        return None
-    rec = json.loads(p.read_text())
-    return (rec.get("env_kwargs") or {}).get("action_mode", rec.get("mode", "torque"))
-
-
-def _decision_period(run: Path) -> float | None:
-    """The run's decision period (s) from its run.json: its env's control_dt, else the mode's default;
-    None for the per-stroke gait mode (one decision a stroke) or a run without a record."""
-    p = run / "run.json"
-    if not p.exists():
-        return None
+        return None, None
     rec = json.loads(p.read_text())
     kw = rec.get("env_kwargs") or {}
     mode = kw.get("action_mode", rec.get("mode", "torque"))
-    if "control_dt" in kw:
-        return float(kw["control_dt"])
-    return _DEFAULT_DT.get(mode)
+    return mode, (float(kw["control_dt"]) if "control_dt" in kw else _DEFAULT_DT.get(mode))
 
 
 def collect(cfg: Config) -> list[dict]:
@@ -603,10 +592,10 @@ def collect(cfg: Config) -> list[dict]:
             fin = [r for r in curve if math.isfinite(r["v_x"])]
             best = min(fin, key=lambda r: r["v_x"]) if fin else None
             at = [r for r in curve if r["timesteps"] <= cfg.compare_at]
-            dt = _decision_period(d)
+            mode, dt = _interface(d)
             f = ev.get("gait_frequency")
             seeds.append({"seed": int(d.name[4:]), "v_x": ev["v_x"], "v_x_sd": ev.get("v_x_sd"),
-                          "control_dt": dt, "mode": _mode(d),
+                          "control_dt": dt, "mode": mode,
                           "decisions_per_stroke": (2 * math.pi / (f * dt) if dt and f and math.isfinite(f) and f > 0
                                                    else None),
                           "mean_cost": ev["mean_cost"], "terminated_rate": ev["terminated_rate"],
