@@ -90,6 +90,8 @@ class Lever:
     :param algo: ``ppo`` (via ``swimenv train``) or ``ars`` (sb3-contrib, trained here).
     :param ars: ARS settings (``algo="ars"``).
     :param env_id: the env id, if not the protocol's (``Config.env_id``).
+    :param optimum_cost: the yardstick of that env's body and cost (W), if not the protocol's
+        (``Config.optimum_cost``): the K = 1 optimum's mean cost as ``expert-optimal`` measures it.
     """
 
     about: str
@@ -97,7 +99,12 @@ class Lever:
     algo: str = "ppo"
     ars: dict = field(default_factory=dict)
     env_id: str | None = None
+    optimum_cost: float | None = None
 
+
+# the K = 1 power optimum of the nonlinear Leech, as the env measures expert-optimal (README, "The optimal
+# expert": 0.1447 mW at -99.99 mm/s; swimenv solve: 0.144706 mW at 15.87 rad/s, KKT 2.1e-10)
+LEECH_OPTIMUM_COST = 0.1447e-3
 
 # a: the issue's lead. Servo set points every 20 ms (the servo inside at the 0.25 ms RK4 step),
 # gamma 0.96 (horizon 1/(1-gamma) = 25 steps = 0.5 s = 2 optimal strokes), gae_lambda 0.8
@@ -222,11 +229,26 @@ LEVERS: dict[str, Lever] = {
                     "the optimum (gamma, gae_lambda, n_steps translated to a's seconds), and 6 s episodes (the "
                     "evaluation's)",
                     (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg", "episode_seconds=6")),
-    # l-dt12's seed 0 swam at 2.5-2.9x from 400k on, at the fast strokes of a's agents; the clock makes the
-    # optimum's 25 rad/s stroke a linear function of the observation
-    "l-dt12-clock": Lever("l-dt12 + phase_clock=gait (sin, cos of the optimal gait's clock in the observation)",
+    # l-dt12's seed 0 swam at 2.5-2.9x from 400k on, at the fast strokes of a's agents; with a clock a stroke
+    # at the clock's frequency is a linear function of the observation. phase_clock=gait is the clock of
+    # the env's nominal gait, the paper's (bilinear) optimum: 39.6 rad/s, not the nonlinear optimum's 25
+    "l-dt12-clock": Lever("l-dt12 + phase_clock=gait (sin, cos of the paper's gait's clock, 39.6 rad/s, in the "
+                          "observation)",
                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
                            "episode_seconds=6", "--env-kwarg", "phase_clock=gait")),
+    # l-dt12-clock's agent stroked at its clock's frequency (12.7 decisions = 39.6 rad/s), where the least-cost
+    # one-harmonic gait alone costs ~1.1x (experiments/cost_at_frequency.py): a clock at a fixed 25 rad/s
+    # (the issue's "a few fixed frequencies"; the nonlinear optimum's is 25.0) asks whether the stroke
+    # follows the clock there too and what the shape then costs
+    "l-dt12-clock25": Lever("l-dt12 + phase_clock=25 (sin, cos of a 25 rad/s clock in the observation)",
+                            (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                             "episode_seconds=6", "--env-kwarg", "phase_clock=25")),
+    # the goal's "the same agent and settings should also be on target on the Leech": l-dt12 unchanged on the
+    # straight body (its K = 1 power optimum strokes at 15.9 rad/s, 31.7 decisions of 12.5 ms)
+    "leech-l-dt12": Lever("l-dt12 on the nonlinear Leech (swimenv/Leech-v0; yardstick its K = 1 power optimum, "
+                          "0.1447 mW)",
+                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                           "episode_seconds=6"), env_id="swimenv/Leech-v0", optimum_cost=LEECH_OPTIMUM_COST),
 }
 
 
@@ -610,12 +632,13 @@ def collect(cfg: Config) -> list[dict]:
                           "curve_cost_at_compare": at[-1]["mean_cost"] if at else None})
         if not seeds:
             continue
+        opt = lv.optimum_cost or cfg.optimum_cost
         vm, vs = _msd([s["v_x"] for s in seeds])
         cm, cs = _msd([s["mean_cost"] for s in seeds])
         rows.append({"lever": lever, "about": lv.about, "algo": lv.algo, "n_seeds": len(seeds),
                      "v_x": vm, "v_x_sd": vs, "v_x_min": min(s["v_x"] for s in seeds),
                      "v_x_max": max(s["v_x"] for s in seeds), "mean_cost": cm, "mean_cost_sd": cs,
-                     "cost_over_optimum": cm / cfg.optimum_cost,
+                     "optimum_cost": opt, "cost_over_optimum": cm / opt,
                      "terminated_rate": _msd([s["terminated_rate"] for s in seeds])[0],
                      "train_ended_early": _msd([s["train_ended_early"] for s in seeds])[0],
                      "steps_per_second": _msd([s["steps_per_second"] for s in seeds])[0],
@@ -636,7 +659,7 @@ def write_table(cfg: Config, rows: list[dict]) -> str:
     """The Markdown table (and the JSON) of the screening."""
     from swimenv.rl.records import write_json_atomic
 
-    md = [f"| lever | seeds | steps | v_x (mm/s), mean ± sd [seeds] | cost (mW) | cost / 0.653 mW "
+    md = [f"| lever | seeds | steps | v_x (mm/s), mean ± sd [seeds] | cost (mW) | cost / K = 1 optimum "
           f"| ended early (eval / train) | curve at {cfg.compare_at // 1000}k: v_x (mm/s), cost / opt. "
           "| best curve v_x (mm/s) at steps | last-3 vs prior-3 curve gain (mm/s) | steps/s | min |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -647,7 +670,7 @@ def write_table(cfg: Config, rows: list[dict]) -> str:
         gain = ", ".join(_fmt(s["curve_last_gain_mm_s"]) for s in r["seeds"])
         steps = ", ".join(f"{s['steps'] // 1000}k" for s in r["seeds"])
         at = "; ".join(f"{_fmt(s['curve_v_x_at_compare'], 1e3)}, "
-                       f"{_fmt((s['curve_cost_at_compare'] or math.nan) / cfg.optimum_cost, 1, 2)}" for s in r["seeds"])
+                       f"{_fmt((s['curve_cost_at_compare'] or math.nan) / r['optimum_cost'], 1, 2)}" for s in r["seeds"])
         md.append(f"| {r['lever']} | {r['n_seeds']} | {steps} | {_fmt(r['v_x'], 1e3)} ± {_fmt(r['v_x_sd'], 1e3)} [{per}] "
                   f"| {_fmt(r['mean_cost'], 1e3, 3)} | {_fmt(r['cost_over_optimum'], 1, 2)} "
                   f"| {_fmt(r['terminated_rate'], 1, 2)} / {_fmt(r['train_ended_early'], 1, 2)} | {at} | {best} | {gain} "
@@ -657,7 +680,8 @@ def write_table(cfg: Config, rows: list[dict]) -> str:
             f"{cfg.timesteps // 1000}k env steps per run; final policy evaluated deterministically on "
             f"{cfg.eval_episodes} episodes of {cfg.eval_episode_seconds:g} s (seeds {cfg.eval_seed}-"
             f"{cfg.eval_seed + cfg.eval_episodes - 1}), metrics after {cfg.transient:g} s. Yardstick: the K = 1 "
-            f"optimum, {1e3 * cfg.optimum_cost:.3f} mW at {1e3 * cfg.target_speed:.0f} mm/s.\n"
+            f"optimum, {1e3 * cfg.optimum_cost:.3f} mW at {1e3 * cfg.target_speed:.0f} mm/s (a lever on another "
+            f"body says so, with that body's K = 1 optimum).\n"
             f"Made by `python benchmarks/rl_screening.py --report`.\n\n")
     # the stroke in decisions: a servo policy (no oscillator) makes its stroke as a limit cycle of its own loop
     strokes = ["| lever | decision period (ms) | gait frequency (rad/s) per seed | decisions per stroke per seed |",
@@ -698,18 +722,18 @@ def draw_figure(cfg: Config, rows: list[dict]) -> None:
             kw = dict(color=cmap((2 * i) % 20 if i < 10 else (2 * (i - 10) + 1) % 20), ls="-" if i < 10 else "--", lw=1.6 if s["seed"] == 0 else 0.8, alpha=1.0 if s["seed"] == 0 else 0.6,
                       label=r["lever"] if s["seed"] == r["seeds"][0]["seed"] else None)
             ax_v.plot(x, [1e3 * c["v_x"] for c in curve], **kw)
-            ax_c.plot(x, [1e3 * c["mean_cost"] for c in curve], **kw)
+            ax_c.plot(x, [c["mean_cost"] / r["optimum_cost"] for c in curve], **kw)
             if s["v_x"] is not None and s["mean_cost"] is not None:  # the final 6 s evaluation
                 ax_v.plot(s["steps"] / 1e3, 1e3 * s["v_x"], marker="*", ms=9, color=kw["color"], ls="none", alpha=0.9)
-                ax_c.plot(s["steps"] / 1e3, 1e3 * s["mean_cost"], marker="*", ms=9, color=kw["color"], ls="none",
+                ax_c.plot(s["steps"] / 1e3, s["mean_cost"] / r["optimum_cost"], marker="*", ms=9, color=kw["color"], ls="none",
                           alpha=0.9)
     ax_v.axhline(1e3 * cfg.target_speed, color="k", ls="--", lw=1, label="target -100 mm/s")
-    ax_c.axhline(1e3 * cfg.optimum_cost, color="k", ls="--", lw=1, label="K = 1 optimum 0.653 mW")
+    ax_c.axhline(1.0, color="k", ls="--", lw=1, label="K = 1 optimum (Jellyfish 0.653 mW)")
     ax_v.set(xlabel="env steps (k)", ylabel="v_x (mm/s)", title="speed (training evaluations, 4 x 2 s episodes)")
-    ax_c.set(xlabel="env steps (k)", ylabel="mean power (mW)", title="cost", yscale="log")
+    ax_c.set(xlabel="env steps (k)", ylabel="mean power / K = 1 optimum", title="cost", yscale="log")
     ax_v.legend(fontsize=6, ncol=3, loc="upper left", framealpha=0.6)
     ax_c.legend(fontsize=6, ncol=3, loc="lower right", framealpha=0.6)
-    fig.suptitle("RL screening, nonlinear Jellyfish, power: thick = seed 0, thin = seeds 1, 2; "
+    fig.suptitle("RL screening, nonlinear Jellyfish (leech-* levers: the Leech), power: thick = seed 0, thin = seeds 1, 2; "
                  "* = final evaluation (8 x 6 s episodes)")
     fig.tight_layout()
     cfg.figure.parent.mkdir(parents=True, exist_ok=True)
