@@ -243,6 +243,26 @@ LEVERS: dict[str, Lever] = {
     "l-dt12-clock25": Lever("l-dt12 + phase_clock=25 (sin, cos of a 25 rad/s clock in the observation)",
                             (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
                              "episode_seconds=6", "--env-kwarg", "phase_clock=25")),
+    # v0's speed average has a mean delay of 6 nominal periods (0.95 s on the Jellyfish), past the 0.5 s discount
+    # horizon of every translated lever (gamma = 1 - dt / 0.5 s): most of an action's effect on the speed term
+    # falls outside the horizon, its effect on the cost inside. A 0.25 s average (one optimal stroke; the
+    # stroke's 2 omega ripple is damped to ~2.5 % by its two stages) puts the speed's credit inside the horizon
+    "l-dt12-tau": Lever("l-dt12 + speed_tau=0.25 (the reward's speed average: mean delay 0.25 s instead of v0's "
+                        "0.95 s, inside the 0.5 s discount horizon)",
+                        (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                         "episode_seconds=6", "--env-kwarg", "speed_tau=0.25")),
+    # l-dt12-clock25's agent stroked at the clock's 25 rad/s from the start but barely swam (-3.4 mm/s at 1M): with
+    # the clock a stroke is a linear map B of (sin, cos), and B starts at 0, the zero-stroke saddle, where the
+    # return's gradient in B vanishes. swimenv.rl.clock_policy adds that map explicitly, drawn at random
+    # (entries of sd 0.15 of the action range: a random stroke at 0.46x the optimum's power that swims -0.5 mm/s
+    # and ends no episode early; sd 0.3 diverged): off the saddle, the gradient in B is ~ Q B
+    "m-clock-stroke": Lever("l-dt12-clock25 with a trainable linear clock path to the action mean, drawn at random "
+                            "(swimenv.rl.clock_policy.ClockStrokePolicy, stroke_init 0.15): the initial policy "
+                            "strokes at 25 rad/s with a random shape, off the zero-stroke saddle",
+                            (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                             "episode_seconds=6", "--env-kwarg", "phase_clock=25", "--hyper",
+                             "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+                             f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, {_NET})")),
     # the goal's "the same agent and settings should also be on target on the Leech": l-dt12 unchanged on the
     # straight body (its K = 1 power optimum strokes at 15.9 rad/s, 31.7 decisions of 12.5 ms)
     "leech-l-dt12": Lever("l-dt12 on the nonlinear Leech (swimenv/Leech-v0; yardstick its K = 1 power optimum, "

@@ -10,10 +10,17 @@ held set points end the episodes (self-contact: the optimum sits on the clearanc
 agent can at best reach a gait with a margin from the rule, i.e. not the optimum.
 
     python experiments/servo_interface_floor.py   # ~3 min on one core; experiments/results/servo_interface_floor.{json,md}
+    python experiments/servo_interface_floor.py --mode torque   # the same for torque mode (issue 20 item 4):
+                                                 # experiments/results/torque_interface_floor.{json,md}
+
+``--mode torque`` holds ``expert-optimal``'s torque (feedforward + joint PD, computed from the state at the
+start of each decision) for one decision at 1 to 20 ms: whether a torque agent deciding less often than
+every 1 ms can carry the optimum at all, i.e. whether the servo's "decisions too fine" lever has a torque twin.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -33,22 +40,28 @@ def _rel(p: Path) -> str:
 class Config:
     """The measurement.
 
-    :param env_id: Gymnasium id. :param control_dts: decision periods (s).
-    :param episodes: evaluation episodes per period. :param episode_seconds: episode length (s).
-    :param out: results stem.
+    :param env_id: Gymnasium id. :param mode: ``"servo"`` (set points held) or ``"torque"`` (torques held).
+    :param control_dts: decision periods (s). :param episodes: evaluation episodes per period.
+    :param episode_seconds: episode length (s). :param out: results stem.
     """
 
     env_id: str = "swimenv/Jellyfish-v0"
+    mode: str = "servo"
     control_dts: tuple[float, ...] = (0.005, 0.01, 0.0125, 0.015, 0.02, 0.03)
     episodes: int = 2
     episode_seconds: float = 4.0
     out: Path = REPO / "experiments" / "results" / "servo_interface_floor"
 
 
+TORQUE = Config(mode="torque", control_dts=(0.001, 0.002, 0.005, 0.0125, 0.02),
+                out=REPO / "experiments" / "results" / "torque_interface_floor")
+
+
 def evaluate(cfg: Config, dt: float) -> dict:
-    """``swimenv evaluate --policy expert-optimal`` in servo mode at decision period ``dt`` (its JSON)."""
+    """``swimenv evaluate --policy expert-optimal`` in ``cfg.mode`` at decision period ``dt`` (its JSON)."""
+    margin = ["--env-kwarg", "servo_margin=4"] if cfg.mode == "servo" else []
     cmd = [sys.executable, "-m", "swimenv.cli", "evaluate", "--policy", "expert-optimal", "--env", cfg.env_id,
-           "--mode", "servo", "--env-kwarg", "servo_margin=4", "--env-kwarg", f"control_dt={dt}",
+           "--mode", cfg.mode, *margin, "--env-kwarg", f"control_dt={dt}",
            "--env-kwarg", f"episode_seconds={cfg.episode_seconds}", "--episodes", str(cfg.episodes), "--json"]
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env, cwd=REPO)
@@ -69,19 +82,27 @@ def main(cfg: Config = Config()) -> list[dict]:
     res = {"config": {k: (_rel(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()},
            "rows": rows}
     cfg.out.with_suffix(".json").write_text(json.dumps(res, indent=1) + "\n")
-    lines = ["# The K = 1 optimum through the servo interface (nonlinear Jellyfish power, `servo_margin=4`)", "",
-             "`python experiments/servo_interface_floor.py`: `expert-optimal`'s set points held for one decision "
+    what = "set points" if cfg.mode == "servo" else "torques (feedforward + PD from the decision's start state)"
+    title = ("the servo interface (nonlinear Jellyfish power, `servo_margin=4`)" if cfg.mode == "servo"
+             else "the torque interface (nonlinear Jellyfish power)")
+    flag = "" if cfg.mode == "servo" else " --mode torque"
+    lines = [f"# The K = 1 optimum through {title}", "",
+             f"`python experiments/servo_interface_floor.py{flag}`: `expert-optimal`'s {what} held for one decision "
              f"period; {cfg.episodes} episodes of {cfg.episode_seconds:g} s, measured after the 0.5 s transient. "
              "The optimum: 0.6512 mW at -100 mm/s.", "",
-             "| decision period (ms) | v_x (mm/s) | cost (mW) | ended early | by self-contact |", "|---|---|---|---|---|"]
+             "| decision period (ms) | v_x (mm/s) | cost (mW) | ended early | by self-contact | diverged |",
+             "|---|---|---|---|---|---|"]
     for r in rows:
         v = "–" if r["v_x_mm_s"] is None else f"{r['v_x_mm_s']:.2f}"
         c = "–" if r["cost_mW"] is None else f"{r['cost_mW']:.4f}"
         lines.append(f"| {r['control_dt_ms']:g} | {v} | {c} | {r['terminated_rate']:.2f} | "
-                     f"{r['self_contact_rate'] if r['self_contact_rate'] is not None else '–'} |")
+                     f"{r['self_contact_rate'] if r['self_contact_rate'] is not None else '–'} | "
+                     f"{r['diverged_rate']:.2f} |")
     cfg.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     return rows
 
 
 if __name__ == "__main__":
-    main()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mode", choices=("servo", "torque"), default="servo", help="the interface (default servo)")
+    main(TORQUE if ap.parse_args().mode == "torque" else Config())

@@ -168,3 +168,48 @@ def test_bad_input(posture):
     with pytest.raises(ValueError, match="amplitude_bound"):
         TaskRules(amplitude_bound=0.0)
     assert TaskRules(amplitude_bound=10).amplitude_bound == 10.0 and TaskRules().amplitude_bound is None
+
+
+def test_broken_rules_get_rows_at_their_deepest_instants_only(posture):
+    """After a round that ended folded, :meth:`_DenseRules.add_broken` constrains each broken pair (and joint side)
+    at the deepest local minima in time of its distance (at most two, with two instants either side), not at every
+    instant that breaks the rule: the latter put 18,638 rows into a K = 3 power solve and made each IPOPT
+    iteration 34x slower. Here the K = 1 optimum's stroke x 1.3 breaks 50 pairs at 2,016 of their instants and
+    joints at some instants; measured: 392 clearance rows."""
+    import json
+
+    from swimenv.costs import get_cost
+    from swimenv.gait.ipopt_solver import _DenseRules, _Programme
+    from swimenv.gait.periodic import PeriodicProblem
+    from swimenv.model.chain import Chain
+    from swimenv.model.contact import segment_distances
+
+    from conftest import REPO
+
+    rec = json.loads((REPO / "experiments" / "results" / "convergence_in_k.json").read_text())
+    row = [r for r in rec["cells"]["Jellyfish/power"]["rows"] if r["K"] == 1][0]
+    ph = 1.3 * np.array([[complex(a, b) for a, b in r] for r in row["joint_phasors"]])  # a stroke that folds
+    prob = PeriodicProblem(Chain(posture.body), posture.eta, get_cost("power"), harmonics=1, points=25)
+    prog = _Programme(prob, -0.1, TaskRules(joint_limit=2.0), None, False, 128, omega_scale=row["omega"],
+                      cost_scale=1e-3)
+    rows = _DenseRules(prog, 256, 0.3)
+    rows.add_broken(prob.join(ph, row["omega"]))
+    dev = rows.phi_dev(ph, rows.tau_c)
+    d = segment_distances(prog.chain, prob.eta + dev @ prog.P_phi.T).d  # (256 instants, pairs)
+    m = np.rint(rows.c_tau / (2 * np.pi) * 256).astype(int) % 256
+    for q, bound, inst, col, most in ((d, rows.c, m, rows.c_pair, 10),
+                                      (-np.abs(prob.phi_eta + dev), -rows.jl,
+                                       np.rint(rows.j_tau / (2 * np.pi) * 256).astype(int) % 256, rows.j_idx, 20)):
+        below = q < bound
+        broken = np.nonzero(below.any(axis=0))[0]
+        assert below.sum() > 50 and broken.size >= 2  # broken over whole intervals
+        centres = {}
+        for mm, cc in zip(inst.tolist(), col.tolist()):
+            centres.setdefault(cc, set()).add(mm)
+        assert set(centres) == set(broken.tolist())  # every broken column, and only those, has rows
+        for cc, ms in centres.items():
+            deepest = int(np.argmin(q[:, cc]))
+            assert {(deepest + o) % 256 for o in range(-2, 3)} <= ms  # the deepest instant, with its neighbours
+            assert len(ms) <= most  # two minima x five instants (a joint: on either side)
+        assert inst.size < below.sum()
+    assert 300 < rows.c_tau.size < 500  # measured 392, against 2,016 broken instants

@@ -75,6 +75,7 @@ KKT_TARGET = 1e-6  # the residual every reported optimum must reach
 ONE_HARMONIC_STARTS = ("frequency-scaled", "large-slow", "asymmetric")
 _SAFETY = 1e-9  # relative margin on the rules at the constraint instants
 _DEBUG = False
+_MINIMA_PER_COLUMN = 2  # rows after a round, per broken pair or joint side: its deepest instants (add_broken)
 _JOINT_SELECT = 0.6  # rad: joints within this of the limit at a local extremum are constrained there
 
 
@@ -224,6 +225,21 @@ def _clearance_grad(prog: _Programme, theta: np.ndarray, s: np.ndarray, t: np.nd
     return G
 
 
+def _deepest(q: np.ndarray, bound: float, per_column: int = _MINIMA_PER_COLUMN) -> np.ndarray:
+    """The instants (rows of ``q`` (M, C), periodic in M) where column c breaks ``q >= bound`` most deeply: its
+    ``per_column`` deepest local minima in time below ``bound``. A plateau (e.g. a distance 0 while two segments
+    cross) counts once, at its first instant; a column below ``bound`` with no strict minimum (constant in time)
+    at its first instant. A boolean mask like ``q``."""
+    below = q < bound
+    deep = below & (q < np.roll(q, 1, axis=0)) & (q <= np.roll(q, -1, axis=0))
+    flat = np.nonzero(below.any(axis=0) & ~deep.any(axis=0))[0]
+    deep[np.argmin(q[:, flat], axis=0), flat] = True
+    for c in np.nonzero(deep.sum(axis=0) > per_column)[0]:
+        m_c = np.nonzero(deep[:, c])[0]
+        deep[m_c[np.argsort(q[m_c, c], kind="stable")[per_column:]], c] = False
+    return deep
+
+
 class _DenseRules:
     """Rule rows at chosen instants, values >= 0 feasible, and their exact p-gradients."""
 
@@ -272,7 +288,13 @@ class _DenseRules:
             self.c_tau, self.c_pair = self.tau_c[cm], ca_.astype(int)
 
     def add_broken(self, p: np.ndarray) -> None:
-        """Add the dense-grid rows that p breaks (and their neighbours, two instants either side)."""
+        """Add rows where p breaks a rule: each broken joint (per side) and each broken pair at its deepest
+        instants only (:func:`_deepest`), with two grid instants either side.
+
+        Every broken instant (the earlier rule) put 18,638 rows (1.9M Jacobian entries: the callbacks' Jacobian is
+        dense) into a K = 3 power solve whose first round had ended folded: 8.5 s an IPOPT iteration against
+        0.25 s with its first 233 rows. The deepest instants push the gait back as well, and the next round's
+        check adds what stays broken."""
         prob = self.prog.prob
         ph, _ = prob.split(p)
         dev = self.phi_dev(ph, self.tau_c)
@@ -280,7 +302,7 @@ class _DenseRules:
         Mc = self.tau_c.size
         off = np.arange(-2, 3)
         for sign in (1.0, -1.0):
-            m_, j_ = np.nonzero(sign * phi > self.jl)
+            m_, j_ = np.nonzero(_deepest(-sign * phi, -self.jl))
             if m_.size:
                 mm = ((m_[:, None] + off) % Mc).ravel()
                 jj = np.repeat(j_, off.size)
@@ -290,7 +312,7 @@ class _DenseRules:
         if self.has_contact:
             theta = prob.eta + dev @ self.prog.P_phi.T
             d = segment_distances(self.prog.chain, theta).d
-            cm, ca_ = np.nonzero(d < self.c)
+            cm, ca_ = np.nonzero(_deepest(d, self.c))
             if cm.size:
                 mm = ((cm[:, None] + off) % Mc).ravel()
                 key = np.unique(np.concatenate([np.repeat(ca_, off.size) * Mc + mm,

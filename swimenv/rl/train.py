@@ -239,6 +239,26 @@ def check_algo_kwargs(Algo, algo_kwargs: dict) -> None:
                          f"(entry fields: {', '.join(fields)}; algorithm: {', '.join(allowed)})")
 
 
+def resolve_policy(name: str):
+    """SB3's policy alias (``MlpPolicy``) as is, or the class ``module:Class`` of a swimenv module (e.g.
+    ``swimenv.rl.clock_policy:ClockStrokePolicy``).
+
+    :raises ValueError: a ``module:Class`` outside ``swimenv`` or one that does not import (one line).
+    """
+    if ":" not in name:
+        return name
+    import importlib
+
+    mod, _, cls = name.partition(":")
+    if not (mod == "swimenv" or mod.startswith("swimenv.")) or not cls:
+        raise ValueError(f"policy {name!r}: give an SB3 alias (MlpPolicy) or a swimenv class as module:Class, "
+                         "e.g. swimenv.rl.clock_policy:ClockStrokePolicy")
+    try:
+        return getattr(importlib.import_module(mod), cls)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"policy {name!r} does not import: {exc}") from None
+
+
 def _check_int(name: str, value, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
         raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
@@ -442,7 +462,7 @@ def build_model(spec: TrainSpec, envs: _Envs, rr: RunRecords, *, device: str, ve
         return model, ck
     v = VecNormalize(envs.mon, gamma=spec.gamma, **hp.normalize_kwargs) if hp.normalize else envs.mon
     try:
-        model = Algo(hp.policy, v, seed=spec.seed, tensorboard_log=str(out / "tb"), verbose=verbose,
+        model = Algo(resolve_policy(hp.policy), v, seed=spec.seed, tensorboard_log=str(out / "tb"), verbose=verbose,
                      policy_kwargs=spec.policy_kwargs, device=device, **spec.algo_kwargs)
     except (TypeError, ValueError, AssertionError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
