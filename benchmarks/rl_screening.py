@@ -269,6 +269,12 @@ LEVERS: dict[str, Lever] = {
                           "0.1447 mW)",
                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
                            "episode_seconds=6"), env_id="swimenv/Leech-v0", optimum_cost=LEECH_OPTIMUM_COST),
+    # leech-l-dt12's seeds 0 and 1 swam the wrong way (+22.4, +19.1 mm/s), worse on the reward than no stroke: the
+    # Leech's v0 speed average has a mean delay of 6 nominal periods = 2.4 s, five times the 0.5 s horizon
+    "leech-l-dt12-tau": Lever("leech-l-dt12 + speed_tau=0.25 (l-dt12-tau on the Leech)",
+                              (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                               "episode_seconds=6", "--env-kwarg", "speed_tau=0.25"), env_id="swimenv/Leech-v0",
+                              optimum_cost=LEECH_OPTIMUM_COST),
 }
 
 
