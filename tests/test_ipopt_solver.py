@@ -163,6 +163,11 @@ def test_bad_input(posture):
         solve_gait_ipopt(posture, "power", restarts=-1)
     with pytest.raises(ValueError, match="unknown starts"):
         solve_gait_ipopt(posture, "power", starts=("sideways",))
+    with pytest.raises(ValueError, match="mu_strategy must be 'adaptive' or 'monotone'"):
+        solve_gait_ipopt(posture, "power", mu_strategy="probing")
+    for bad in ({"theta_max_fact": [0.1]}, {3: 0.1}, {"max_soc": True}, [("tol", 1e-8)]):
+        with pytest.raises(ValueError, match="ipopt_options must be a dict"):
+            solve_gait_ipopt(posture, "power", ipopt_options=bad)
     with pytest.raises(GaitError):
         solve_gait_ipopt(make_posture("u", BodyParams(actuated="odd"), -0.1), "power")
     with pytest.raises(ValueError, match="amplitude_bound"):
@@ -213,3 +218,20 @@ def test_broken_rules_get_rows_at_their_deepest_instants_only(posture):
             assert len(ms) <= most  # two minima x five instants (a joint: on either side)
         assert inst.size < below.sum()
     assert 300 < rows.c_tau.size < 500  # measured 392, against 2,016 broken instants
+
+
+def test_mu_strategy_and_ipopt_options_reach_ipopt():
+    """On a 6-link straight body (~1 s a solve): ``ipopt_options`` overrides the solver's own iteration limit (two
+    iterations a round end nowhere admissible), and
+    the monotone barrier from a small ``mu_init`` reaches the same certified K = 1 optimum as the adaptive one."""
+    small = make_posture("straight", BodyParams(n_links=6), -0.1)
+    kw = dict(harmonics=1, starts=("frequency-scaled",), restarts=0)
+    ref = solve_gait_ipopt(small, "power", **kw)
+    assert ref.kkt_residual <= KKT_TARGET and ref.iterations > 10
+    from swimenv.gait.nonlinear import UnreachableTargetError
+
+    with pytest.raises(UnreachableTargetError):  # two iterations a round end nowhere admissible
+        solve_gait_ipopt(small, "power", ipopt_options={"max_iter": 2}, **kw)
+    mono = solve_gait_ipopt(small, "power", mu_strategy="monotone", mu_init=1e-6, **kw)
+    assert mono.kkt_residual <= KKT_TARGET
+    assert mono.mean_cost == pytest.approx(ref.mean_cost, rel=1e-6) and mono.omega == pytest.approx(ref.omega, rel=1e-5)

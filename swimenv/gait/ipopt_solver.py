@@ -458,7 +458,8 @@ class _Run:
 
 def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, check_points: int, select_margin: float,
                max_iter: int, max_cpu_time: float, tol: float, max_rounds: int = 5, print_level: int = 0,
-               mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None) -> _Run:
+               mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None,
+               mu_strategy: str = "adaptive", ipopt_options: dict | None = None) -> _Run:
     """Solve prog from z0 with IPOPT. Rounds: re-select the rows where the solution left the selected
     set behind (cold start from it); then raise the rows' margin by what the gait dips below a rule
     between the instants on the check grid (warm start, same rows), until admissible."""
@@ -535,7 +536,8 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
                 "ipopt.tol": tol, "ipopt.dual_inf_tol": tol, "ipopt.constr_viol_tol": 1e-12,
                 "ipopt.compl_inf_tol": tol, "ipopt.acceptable_tol": 10 * tol,
                 "ipopt.max_iter": int(max_iter), "ipopt.max_cpu_time": float(max_cpu_time),
-                "ipopt.mu_strategy": "adaptive", "ipopt.bound_relax_factor": 0.0}
+                "ipopt.mu_strategy": mu_strategy, "ipopt.bound_relax_factor": 0.0}
+        opts.update({f"ipopt.{k}": v for k, v in (ipopt_options or {}).items()})
         if widen > 1.0:  # rows chosen far from the optimum: only get near it, the rows are chosen anew there
             opts.update({"ipopt.tol": 1e-6, "ipopt.dual_inf_tol": 1e-6, "ipopt.compl_inf_tol": 1e-6,
                          "ipopt.acceptable_tol": 1e-4, "ipopt.constr_viol_tol": 1e-8})
@@ -644,7 +646,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                      select_margin: float = 0.3, max_iter: int = 1500, max_cpu_time: float = 600.0,
                      tol: float = 1e-9, steady_velocity: bool = False, print_level: int = 0,
                      mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None,
-                     restarts: int = 2) -> IpoptSolution:
+                     restarts: int = 2, mu_strategy: str = "adaptive",
+                     ipopt_options: dict | None = None) -> IpoptSolution:
     """The least-cost K-harmonic periodic gait under the task's rules, by IPOPT (module docstring).
 
     :param posture: a :class:`~swimenv.model.posture.NominalPosture`.
@@ -677,6 +680,14 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
         time limit) is solved again from itself, with a small first barrier (``mu_init=1e-6``), up to this
         many times; the certified or, failing that, the least-residual end is returned (session 7: the
         K = 2 Jellyfish power solve stopped at KKT 1.2e-2 after 231 s and certified from its end in 129 s).
+    :param mu_strategy: IPOPT's barrier update, ``"adaptive"`` (default) or ``"monotone"``. From a start that is
+        a KKT point of a nearby problem (a homotopy in the cost, with a small ``mu_init``), the adaptive rule
+        raised mu from 1e-7.7 to 0.3 at iteration 16 of a K = 3 power solve started from the bending-rate K = 3
+        optimum, and the iterates left the feasible set for good (primal infeasibility ~1 for 400 iterations);
+        monotone keeps mu decreasing.
+    :param ipopt_options: more IPOPT options by name (without the ``ipopt.`` prefix), set after the solver's own,
+        e.g. ``{"theta_max_fact": 0.1}`` (the filter refuses iterates whose constraint violation exceeds 0.1);
+        the first round's and the warm starts' settings still apply over them.
     :raises UnreachableTargetError: no start reaches an admissible point at the target speed.
     """
     from swimenv.gait.solver import _as_bilinear, mirror_map
@@ -703,6 +714,13 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
         raise ValueError(f"harmonics must be an integer >= 1, got {harmonics!r}")
     if int(restarts) != restarts or restarts < 0:
         raise ValueError(f"restarts must be an integer >= 0, got {restarts!r}")
+    if mu_strategy not in ("adaptive", "monotone"):
+        raise ValueError(f"mu_strategy must be 'adaptive' or 'monotone', got {mu_strategy!r}")
+    if ipopt_options is not None and not (isinstance(ipopt_options, dict) and all(
+            isinstance(k, str) and isinstance(v, (int, float, str)) and not isinstance(v, bool)
+            for k, v in ipopt_options.items())):
+        raise ValueError(f"ipopt_options must be a dict of IPOPT option names to numbers or strings, got "
+                         f"{ipopt_options!r}")
     if symmetric and mirror_map(posture.eta) is None:
         raise GaitError("symmetric=True needs a mirror-symmetric posture (e.g. the U posture)")
     unknown = set(starts) - {"frequency-scaled", "large-slow", "asymmetric", "amplitude"}
@@ -757,7 +775,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
             z0 = prog.z_of(prob.join(ph, w))
             run = _ipopt_run(prog, z0, constraint_points=Mc, check_points=check_points, select_margin=select_margin,
                              max_iter=max_iter, max_cpu_time=max_cpu_time, tol=tol, print_level=print_level,
-                             mu_init=mu_init, omega_bounds=omega_bounds)
+                             mu_init=mu_init, omega_bounds=omega_bounds, mu_strategy=mu_strategy,
+                             ipopt_options=ipopt_options)
             vals, _, x = prog.evaluate(run.z)
         except PeriodicSolveError:
             ends.append(StartResult(name, np.nan, np.nan, np.nan, np.inf, False, 0, False))
@@ -809,7 +828,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                                      points=points, constraint_points=constraint_points, check_points=check_points,
                                      select_margin=select_margin, max_iter=max_iter, max_cpu_time=max_cpu_time,
                                      tol=tol, steady_velocity=steady_velocity, print_level=print_level, mu_init=1e-6,
-                                     omega_bounds=omega_bounds, restarts=int(restarts) - 1)
+                                     omega_bounds=omega_bounds, restarts=int(restarts) - 1, mu_strategy=mu_strategy,
+                                     ipopt_options=ipopt_options)
         except (UnreachableTargetError, PeriodicSolveError):
             again = None
         if again is not None and again.kkt_residual < kkt:
