@@ -567,6 +567,8 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
         if not np.all(np.isfinite(z_new)):
             break
         worst = rows.worst_violation(prog.p_of(z_new), check_points)
+        if _DEBUG:
+            print(f"round {rounds}: worst violation {worst:.3g}, status {status}", flush=True)
         if worst > 1e-2:  # the iterates broke rules the rows did not carry: add them, restart from z
             rows.add_broken(prog.p_of(z_new))
             reselect, lam_g = False, None
