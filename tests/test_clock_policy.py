@@ -12,7 +12,8 @@ from gymnasium import spaces  # noqa: E402
 from swimenv.rl.clock_policy import ClockStrokePolicy  # noqa: E402
 from swimenv.rl.train import resolve_policy  # noqa: E402
 
-OBS = spaces.Box(-10.0, 10.0, (12,), np.float32)
+_HI = np.array([10.0] * 10 + [1.0, 1.0], np.float32)  # ... then the clock's sin, cos (bounds +-1)
+OBS = spaces.Box(-_HI, _HI, dtype=np.float32)
 ACT = spaces.Box(-1.0, 1.0, (5,), np.float32)
 
 
@@ -96,10 +97,13 @@ def test_bad_arguments(kw, match):
 
 
 def test_a_discrete_action_space_or_a_clockless_observation_is_refused():
+    """Discrete actions, too short an observation, or one whose last two entries are not the clock's."""
     with pytest.raises(ValueError, match="continuous"):
         ClockStrokePolicy(OBS, spaces.Discrete(3), lambda _: 3e-4)
     with pytest.raises(ValueError, match="ends in the clock"):
         ClockStrokePolicy(spaces.Box(-1, 1, (2,), np.float32), ACT, lambda _: 3e-4)
+    with pytest.raises(ValueError, match="make the env with phase_clock"):  # a servo env's observation without it
+        ClockStrokePolicy(spaces.Box(-10.0, 10.0, (12,), np.float32), ACT, lambda _: 3e-4)
 
 
 def test_resolve_policy():

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch as th
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
@@ -42,8 +43,8 @@ class ClockStrokePolicy(ActorCriticPolicy):
     :param stroke_init: standard deviation of the clock path's initial weights, in action units, >= 0
         (0: the path starts at zero, SB3's saddle).
     :param args, kwargs: those of :class:`~stable_baselines3.common.policies.ActorCriticPolicy`.
-    :raises ValueError: a negative or non-finite ``stroke_init``, gSDE, or an observation with fewer than three
-        entries.
+    :raises ValueError: a negative or non-finite ``stroke_init``, gSDE, non-Box actions, or an observation whose
+        last two entries are not bounded by +-1 (no ``phase_clock``).
     """
 
     def __init__(self, *args: Any, stroke_init: float = 0.05, **kwargs: Any) -> None:
@@ -57,10 +58,11 @@ class ClockStrokePolicy(ActorCriticPolicy):
         super().__init__(*args, **kwargs)
         if not isinstance(self.action_dist, DiagGaussianDistribution):
             raise ValueError(f"ClockStrokePolicy needs continuous (Box) actions, got {self.action_space}")
-        obs_dim = int(self.observation_space.shape[0])
-        if obs_dim < CLOCK_DIMS + 1:
-            raise ValueError(f"ClockStrokePolicy needs an observation that ends in the clock's sin, cos "
-                             f"(phase_clock), got {obs_dim} entries")
+        space = self.observation_space
+        if (len(space.shape) != 1 or space.shape[0] < CLOCK_DIMS + 1
+                or not (np.all(space.high[-CLOCK_DIMS:] == 1.0) and np.all(space.low[-CLOCK_DIMS:] == -1.0))):
+            raise ValueError("ClockStrokePolicy needs an observation that ends in the clock's sin, cos (bounds -1, 1): "
+                             f"make the env with phase_clock in torque or servo mode (got {space})")
         act_dim = int(self.action_space.shape[0])
         self.clock_net = nn.Linear(CLOCK_DIMS, act_dim, bias=False)
         with th.no_grad():
