@@ -18,6 +18,17 @@ NUMPY_LOADED_BEFORE_THE_THREAD_SETTING = "numpy" in sys.modules  # tests/test_re
 REPO = Path(__file__).resolve().parents[1]
 
 
+def experiment_script(name: str):
+    """The module of the script ``experiments/<name>.py`` (scripts, not part of the package)."""
+    import importlib
+
+    sys.path.insert(0, str(REPO / "experiments"))
+    try:
+        return importlib.import_module(name)
+    finally:
+        sys.path.pop(0)
+
+
 @pytest.fixture(scope="session")
 def study():
     """The RL study: :mod:`swimenv.study`'s names plus its entry point's (``experiments/rl_vs_expert.py``,
@@ -26,11 +37,7 @@ def study():
 
     import swimenv.study as pkg
 
-    sys.path.insert(0, str(REPO / "experiments"))
-    try:
-        import rl_vs_expert
-    finally:
-        sys.path.pop(0)
+    rl_vs_expert = experiment_script("rl_vs_expert")
     names = {n: getattr(pkg, n) for n in pkg.__all__}
     names.update(parse_args=rl_vs_expert.parse_args, main=rl_vs_expert.main)
     return types.SimpleNamespace(**names)

@@ -3,24 +3,18 @@ held for one decision, carries the K = 1 optimum at 1 ms decisions and diverges 
 measurement (~3 min) is not re-run here; both committed records are checked."""
 
 import json
-import sys
 from dataclasses import replace
 
 import pytest
 
-from conftest import REPO
+from conftest import REPO, experiment_script
 
 pytest.importorskip("gymnasium")
 
 
 @pytest.fixture(scope="module")
 def script():
-    sys.path.insert(0, str(REPO / "experiments"))
-    try:
-        import servo_interface_floor
-    finally:
-        sys.path.pop(0)
-    return servo_interface_floor
+    return experiment_script("servo_interface_floor")
 
 
 def test_held_torques_swim_at_1_ms_and_diverge_at_2_ms(script, tmp_path):

@@ -3,21 +3,15 @@ when its stroke grows (the margin an exploring policy needs; issue 20). Its IPOP
 margin) is not run here (~3 min); its record is checked instead."""
 
 import json
-import sys
 
 import pytest
 
-from conftest import REPO
+from conftest import REPO, experiment_script
 
 
 @pytest.fixture(scope="module")
 def script():
-    sys.path.insert(0, str(REPO / "experiments"))
-    try:
-        import rule_margin_price
-    finally:
-        sys.path.pop(0)
-    return rule_margin_price
+    return experiment_script("rule_margin_price")
 
 
 def test_a_larger_stroke_comes_closer_to_itself(script, tmp_path):
