@@ -275,6 +275,21 @@ LEVERS: dict[str, Lever] = {
                               (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
                                "episode_seconds=6", "--env-kwarg", "speed_tau=0.25"), env_id="swimenv/Leech-v0",
                               optimum_cost=LEECH_OPTIMUM_COST),
+    # l-dt12-tau swam on target in 1 of 2 seeds but at 4.4-4.9x, stroking at 57-88 rad/s (the optimum: 25), and
+    # l-dt12-clock25's agent stroked at its clock's 25 rad/s: the two levers together ask whether a clock at
+    # the optimum's frequency holds the on-target agent near the optimum's frequency and so its cost down
+    "n-tau-clock25": Lever("l-dt12-tau + phase_clock=25 (the speed average inside the horizon, and a clock at "
+                           "the K = 1 optimum's 25 rad/s)",
+                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                            "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--env-kwarg",
+                            "phase_clock=25")),
+    # the same on the Leech: leech-l-dt12-tau's agents stroked at 35-49 rad/s against its optimum's 15.9
+    "leech-n-tau-clock16": Lever("leech-l-dt12-tau + phase_clock=16 (a clock at the Leech's K = 1 optimum's "
+                                 "15.9 rad/s)",
+                                 (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                                  "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--env-kwarg",
+                                  "phase_clock=16"), env_id="swimenv/Leech-v0",
+                                 optimum_cost=LEECH_OPTIMUM_COST),
 }
 
 
