@@ -124,3 +124,30 @@ def test_start_from_bad_files_one_line_exit_2(tmp_path, capsys, content, extra, 
 def test_start_from_needs_the_nonlinear_model(tmp_path, capsys):
     rc, _out, err = _run(capsys, ["solve", "--start-from", str(tmp_path / "x.json")])
     assert rc == 2 and "--start-from applies only with --model nonlinear" in err
+
+
+def test_homotopy_flags_reach_the_solver(small_json, tmp_path, capsys):
+    """``--start-from`` with ``--mu-strategy monotone --aggregate-rho 200,2000`` (two aggregate rounds, then the
+    exact rows, from a first barrier of 1e-6): the same certified K = 1 optimum as the plain solve."""
+    _, d1 = small_json
+    f = tmp_path / "k1.json"
+    f.write_text(json.dumps(d1))
+    rc, out, _ = _run(capsys, ["solve", "--model", "nonlinear", "--links", "6", "--posture", "straight",
+                               "--start-from", str(f), "--mu-strategy", "monotone", "--aggregate-rho", "200,2000",
+                               "--json"])
+    d = json.loads(out)
+    assert rc == 0 and d["kkt_residual"] <= 1e-6 and d["admissible_400"] is True
+    assert d["mean_cost"] == pytest.approx(d1["mean_cost"], rel=1e-6)
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["solve", "--aggregate-rho", "200"], "--aggregate-rho applies only with --model nonlinear"),
+    (["solve", "--mu-strategy", "monotone"], "--mu-strategy applies only with --model nonlinear"),
+    (["solve", "--model", "nonlinear", *SMALL, "--aggregate-rho", "0"], "--aggregate-rho"),
+    (["solve", "--model", "nonlinear", *SMALL, "--aggregate-rho", "nan"], "--aggregate-rho"),
+    (["solve", "--model", "nonlinear", *SMALL, "--aggregate-rho", "200,big"], "--aggregate-rho must be numbers"),
+    (["solve", "--model", "nonlinear", *SMALL, "--aggregate-rho", "200,-1"], "--aggregate-rho"),
+])
+def test_homotopy_flags_bad_input_one_line_exit_2(capsys, argv, match):
+    rc, _out, err = _run(capsys, argv)
+    assert rc == 2 and match in err and err.count("\n") == 1

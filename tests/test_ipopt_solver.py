@@ -168,6 +168,11 @@ def test_bad_input(posture):
     for bad in ({"theta_max_fact": [0.1]}, {3: 0.1}, {"max_soc": True}, [("tol", 1e-8)]):
         with pytest.raises(ValueError, match="ipopt_options must be a dict"):
             solve_gait_ipopt(posture, "power", ipopt_options=bad)
+    for bad in (0.0, -5.0, np.inf, (), (200.0, -1.0), "200", True):
+        with pytest.raises(ValueError, match="aggregate_rho must be > 0, a sequence"):
+            solve_gait_ipopt(posture, "power", aggregate_rho=bad)
+    with pytest.raises(ValueError, match="cover_margin must be >= 0"):
+        solve_gait_ipopt(posture, "power", cover_margin=-1.0)
     with pytest.raises(GaitError):
         solve_gait_ipopt(make_posture("u", BodyParams(actuated="odd"), -0.1), "power")
     with pytest.raises(ValueError, match="amplitude_bound"):

@@ -54,6 +54,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"with --model nonlinear: IPOPT iterations per start and exchange round, 1..{MAX_ITER} "
                         "(default 1500, the convergence study's); an end stopped by this limit is solved again "
                         "from itself, up to twice")
+    p.add_argument("--mu-strategy", choices=["adaptive", "monotone"], default=None,
+                   help="with --model nonlinear: IPOPT's barrier update (default adaptive); monotone, with a first "
+                        "barrier of 1e-6, for a --start-from gait that is a KKT point of a nearby problem")
+    p.add_argument("--aggregate-rho", default=None, metavar="RHO[,RHO...]",
+                   help="with --model nonlinear: first rounds with every pair's clearance and every joint's limit "
+                        "imposed at all instants as one smooth soft-minimum row each, one round per sharpness RHO "
+                        "(e.g. 200,2000; conservative by at most log(256)/RHO), for a --start-from gait far from "
+                        "the optimum, e.g. another cost's optimum")
     p.add_argument("--joint-limit", type=float, default=None, metavar="RAD",
                    help="with --model nonlinear: max |phi_j| in rad, in (0, pi] (default 0.9 pi, the env's)")
     p.add_argument("--contact-clearance", type=float, default=None, metavar="M",
@@ -129,7 +137,8 @@ def solve_record(posture, cost: str, bound: float | None, symmetric: bool, *, ve
 
 def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *, harmonics: int = 1,
                      dynamics: str = "nonlinear", rules=None, starts=None, max_iter: int = 1500,
-                     initial=None) -> dict:
+                     initial=None, mu_strategy: str | None = None,
+                     aggregate_rho: tuple[float, ...] | None = None) -> dict:
     """Solve the nonlinear-model gait and return the JSON record of ``swimenv solve --model nonlinear``.
 
     Keys of the bilinear record that have no meaning here (lam, beta, one_minus_beta) are None;
@@ -138,6 +147,8 @@ def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *
     ``v_nonlinear`` the periodic-mean velocity of the optimised gait on eq. (1) and ``v_bilinear`` that of
     the same joint angles on eq. (3) (each swapped when ``dynamics="bilinear"``). ``initial``: one start
     (name, phasors (K', l), omega) with K' <= K, solved alone (no perturbed copies), instead of ``starts``.
+    ``mu_strategy``: ``"monotone"`` solves from a first barrier of 1e-6; ``aggregate_rho``: the first round on
+    aggregated rules (:func:`~swimenv.gait.ipopt_solver.solve_gait_ipopt`).
     """
     from swimenv.gait.ipopt_solver import ONE_HARMONIC_STARTS, solve_gait_ipopt
     from swimenv.gait.periodic import PeriodicProblem
@@ -147,6 +158,10 @@ def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *
     bm = _as_bilinear(posture)
     # IPOPT on the collocation programme; K > 1 by continuation in K from the K = 1 optimum
     extra = {} if initial is None else {"initial": [initial], "perturbed_starts": 0}
+    if mu_strategy == "monotone":
+        extra.update(mu_strategy="monotone", mu_init=1e-6)
+    if aggregate_rho is not None:
+        extra["aggregate_rho"] = tuple(aggregate_rho)
     sol = solve_gait_ipopt(posture, cost, harmonics=harmonics, dynamics=dynamics, rules=rules,
                            amplitude_bound=bound, symmetric=symmetric,
                            starts=ONE_HARMONIC_STARTS if starts is None else tuple(starts), max_iter=max_iter,
@@ -227,13 +242,24 @@ def run(args: argparse.Namespace) -> int:
                                        ("--joint-limit", args.joint_limit is not None),
                                        ("--contact-clearance", args.contact_clearance is not None),
                                        ("--starts", args.starts is not None), ("--max-iter", args.max_iter is not None),
-                                       ("--start-from", args.start_from is not None))
+                                       ("--start-from", args.start_from is not None),
+                                       ("--mu-strategy", args.mu_strategy is not None),
+                                       ("--aggregate-rho", args.aggregate_rho is not None))
                  if on]
         if given:
             raise ValueError(f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} only with --model "
                              "nonlinear (Theorem 1's bilinear solve "
                              "has no starts, iterations, harmonics or rules)")
     max_iter = 1500 if args.max_iter is None else int_in("--max-iter", args.max_iter, 1, MAX_ITER)
+    rhos = None
+    if args.aggregate_rho is not None:
+        try:
+            rhos = tuple(float(tok) for tok in str(args.aggregate_rho).split(","))
+        except ValueError:
+            raise ValueError(f"--aggregate-rho must be numbers > 0 separated by commas, got {args.aggregate_rho!r}") \
+                from None
+        for r in rhos:
+            float_in("--aggregate-rho", r, 0.0, 1e6, lo_open=True)
     if args.joint_limit is not None:
         float_in("--joint-limit", args.joint_limit, 0.0, float(np.pi), lo_open=True, unit="rad")
     if args.contact_clearance is not None:
@@ -255,7 +281,7 @@ def run(args: argparse.Namespace) -> int:
         rules = TaskRules(joint_limit=jl, contact_clearance=args.contact_clearance)
         rec = nonlinear_record(posture, cost, bound, args.symmetric, harmonics=args.harmonics,
                                dynamics=args.dynamics, rules=rules, starts=starts, max_iter=max_iter,
-                               initial=initial)
+                               initial=initial, mu_strategy=args.mu_strategy, aggregate_rho=rhos)
     else:
         rec = solve_record(posture, cost, bound, args.symmetric)
         rec = {"model": "bilinear", "harmonics": 1, **rec,

@@ -66,6 +66,7 @@ from swimenv.gait.nonlinear import (
 )
 from swimenv.gait.periodic import DYNAMICS, PeriodicProblem, PeriodicSolveError
 from swimenv.model.chain import Chain
+from swimenv.gait.rule_rows import _AggregateRules, _DenseRules
 from swimenv.model.contact import TaskRules, segment_distances
 
 __all__ = ["IpoptSolution", "solve_gait_ipopt", "solve_in_k", "admissibility", "Admissibility", "KKT_TARGET",
@@ -73,10 +74,7 @@ __all__ = ["IpoptSolution", "solve_gait_ipopt", "solve_in_k", "admissibility", "
 
 KKT_TARGET = 1e-6  # the residual every reported optimum must reach
 ONE_HARMONIC_STARTS = ("frequency-scaled", "large-slow", "asymmetric")
-_SAFETY = 1e-9  # relative margin on the rules at the constraint instants
 _DEBUG = False
-_MINIMA_PER_COLUMN = 2  # rows after a round, per broken pair or joint side: its deepest instants (add_broken)
-_JOINT_SELECT = 0.6  # rad: joints within this of the limit at a local extremum are constrained there
 
 
 @dataclass(frozen=True)
@@ -177,208 +175,6 @@ class IpoptSolution:
         return bool(self.kkt_residual <= KKT_TARGET and self.admissible_2048.admissible)
 
 
-# ------------------------------------------------------------------------------ the dense-time constraints
-def _near_extrema(y: np.ndarray, level: float, width: int, per_column: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Grid rows (m, column) within ``width`` instants (periodic) of each local minimum of y[:, column]
-    that lies below ``level``: the instants where a rule ``y >= rule`` can become active. With
-    ``per_column``, only that many of each column's lowest minima (the exchange adds any other that
-    the solution breaks)."""
-    Mc = y.shape[0]
-    loc = (y <= np.roll(y, 1, axis=0)) & (y <= np.roll(y, -1, axis=0)) & (y < level)
-    if per_column is not None:
-        ranked = np.argsort(np.where(loc, y, np.inf), axis=0, kind="stable")[:per_column]  # (per_column, cols)
-        keep = np.zeros_like(loc)
-        np.put_along_axis(keep, ranked, True, axis=0)
-        loc &= keep
-    mm, cc = np.nonzero(loc)
-    if mm.size == 0:
-        return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-    off = np.arange(-width, width + 1)
-    rows = ((mm[:, None] + off[None, :]) % Mc).ravel()
-    cols = np.repeat(cc, off.size)
-    key = np.unique(cols * Mc + rows)
-    return key % Mc, key // Mc
-
-
-def _clearance_grad(prog: _Programme, theta: np.ndarray, s: np.ndarray, t: np.ndarray, pairs: np.ndarray,
-                    tau: np.ndarray) -> np.ndarray:
-    """d(distance)/dp of each row (pair at its instant), vectorised :meth:`_Programme._clearance_grad`
-    (envelope theorem: the closest-point parameters s, t held fixed)."""
-    prob = prog.prob
-    K, l, n = prob.K, prob.l, prob.n
-    L2 = 2.0 * prog.chain.l_i
-    q = np.arange(n)[None, :]
-    i, j = pairs[:, :1], pairs[:, 1:]
-    coef = np.where((q > i) & (q < j), -L2[None, :], 0.0)
-    coef = coef + np.where(q == i, -(1.0 - s[:, None]) * L2[None, :], 0.0) + np.where(q == j, -t[:, None] * L2[None, :], 0.0)
-    c, sn = np.cos(theta), np.sin(theta)
-    dx, dy = np.sum(coef * c, axis=1), np.sum(coef * sn, axis=1)
-    d = np.hypot(dx, dy)
-    dsafe = np.where(d > 0, d, 1.0)
-    ux, uy = np.where(d > 0, dx / dsafe, 0.0), np.where(d > 0, dy / dsafe, 0.0)
-    gphi = (coef * (ux[:, None] * (-sn) + uy[:, None] * c)) @ prog.P_phi  # (R, l)
-    kk = np.arange(1, K + 1)
-    ck, sk = np.cos(np.outer(tau, kk)), np.sin(np.outer(tau, kk))  # (R, K)
-    G = np.zeros((pairs.shape[0], prob.n_params))
-    G[:, :K * l] = (ck[:, :, None] * gphi[:, None, :]).reshape(-1, K * l)
-    G[:, K * l:2 * K * l] = (-sk[:, :, None] * gphi[:, None, :]).reshape(-1, K * l)
-    return G
-
-
-def _deepest(q: np.ndarray, bound: float, per_column: int = _MINIMA_PER_COLUMN) -> np.ndarray:
-    """The instants (rows of ``q`` (M, C), periodic in M) where column c breaks ``q >= bound`` most deeply: its
-    ``per_column`` deepest local minima in time below ``bound``. A plateau (e.g. a distance 0 while two segments
-    cross) counts once, at its first instant; a column below ``bound`` with no strict minimum (constant in time)
-    at its first instant. A boolean mask like ``q``."""
-    below = q < bound
-    deep = below & (q < np.roll(q, 1, axis=0)) & (q <= np.roll(q, -1, axis=0))
-    flat = np.nonzero(below.any(axis=0) & ~deep.any(axis=0))[0]
-    deep[np.argmin(q[:, flat], axis=0), flat] = True
-    for c in np.nonzero(deep.sum(axis=0) > per_column)[0]:
-        m_c = np.nonzero(deep[:, c])[0]
-        deep[m_c[np.argsort(q[m_c, c], kind="stable")[per_column:]], c] = False
-    return deep
-
-
-class _DenseRules:
-    """Rule rows at chosen instants, values >= 0 feasible, and their exact p-gradients."""
-
-    def __init__(self, prog: _Programme, constraint_points: int, select_margin: float) -> None:
-        self.prog = prog
-        prob = prog.prob
-        self.lmean = float(np.mean(prog.chain.l_i))
-        self.safety = _SAFETY
-        self.c = prog.clearance * (1.0 + self.safety)
-        self.jl = prog.joint_limit * (1.0 - self.safety)
-        self.tau_c = 2 * np.pi * np.arange(int(constraint_points)) / int(constraint_points)
-        self.select_margin = float(select_margin) * self.lmean
-        self.pairs = prog.pairs
-        self.has_contact = prog.clearance > 0 and prob.n >= 3
-        # rows: clearance (tau, pair index), joints (tau, joint, sign)
-        self.c_tau = np.zeros(0)
-        self.c_pair = np.zeros(0, dtype=int)
-        self.j_tau = np.zeros(0)
-        self.j_idx = np.zeros(0, dtype=int)
-        self.j_sign = np.zeros(0)
-        self.extra_c: list = []
-        self.extra_j: list = []
-        self.width = 2  # grid instants either side of each local extremum near the rule
-
-    def phi_dev(self, ph: np.ndarray, tau: np.ndarray, order: int = 0) -> np.ndarray:
-        return self.prog._phi_at(ph, tau, order)
-
-    def select(self, p: np.ndarray, widen: float = 1.0) -> None:
-        """Choose the rows near activity at p on the dense grid (margins x ``widen``), plus the exchange
-        instants."""
-        prob = self.prog.prob
-        ph, _ = prob.split(p)
-        dev = self.phi_dev(ph, self.tau_c)
-        phi = prob.phi_eta + dev
-        jt, ji, js = [], [], []
-        for sign in (1.0, -1.0):
-            m_, j_ = np.nonzero(sign * phi > self.jl - widen * _JOINT_SELECT)
-            jt.append(self.tau_c[m_])
-            ji.append(j_)
-            js.append(np.full(m_.size, sign))
-        self.j_tau, self.j_idx, self.j_sign = np.concatenate(jt), np.concatenate(ji).astype(int), np.concatenate(js)
-        if self.has_contact:
-            theta = prob.eta + dev @ self.prog.P_phi.T
-            d = segment_distances(self.prog.chain, theta).d  # (Mc, P)
-            cm, ca_ = np.nonzero(d < self.c + widen * self.select_margin)
-            self.c_tau, self.c_pair = self.tau_c[cm], ca_.astype(int)
-
-    def add_broken(self, p: np.ndarray) -> None:
-        """Add rows where p breaks a rule: each broken joint (per side) and each broken pair at its deepest
-        instants only (:func:`_deepest`), with two grid instants either side.
-
-        Every broken instant (the earlier rule) put 18,638 rows (1.9M Jacobian entries: the callbacks' Jacobian is
-        dense) into a K = 3 power solve whose first round had ended folded: 8.5 s an IPOPT iteration against
-        0.25 s with its first 233 rows. The deepest instants push the gait back as well, and the next round's
-        check adds what stays broken."""
-        prob = self.prog.prob
-        ph, _ = prob.split(p)
-        dev = self.phi_dev(ph, self.tau_c)
-        phi = prob.phi_eta + dev
-        Mc = self.tau_c.size
-        off = np.arange(-2, 3)
-        for sign in (1.0, -1.0):
-            m_, j_ = np.nonzero(_deepest(-sign * phi, -self.jl))
-            if m_.size:
-                mm = ((m_[:, None] + off) % Mc).ravel()
-                jj = np.repeat(j_, off.size)
-                self.j_tau = np.concatenate([self.j_tau, self.tau_c[mm]])
-                self.j_idx = np.concatenate([self.j_idx, jj]).astype(int)
-                self.j_sign = np.concatenate([self.j_sign, np.full(mm.size, sign)])
-        if self.has_contact:
-            theta = prob.eta + dev @ self.prog.P_phi.T
-            d = segment_distances(self.prog.chain, theta).d
-            cm, ca_ = np.nonzero(_deepest(d, self.c))
-            if cm.size:
-                mm = ((cm[:, None] + off) % Mc).ravel()
-                key = np.unique(np.concatenate([np.repeat(ca_, off.size) * Mc + mm,
-                                                self.c_pair * Mc + np.rint(self.c_tau / (2 * np.pi) * Mc).astype(int)]))
-                self.c_tau, self.c_pair = self.tau_c[key % Mc], (key // Mc).astype(int)
-
-    def clearance_gap(self, p: np.ndarray, check_points: int) -> float:
-        """min_t d - c at p (m): how far the closest pair is from contact."""
-        prob = self.prog.prob
-        ph, _ = prob.split(p)
-        tf = 2 * np.pi * np.arange(int(check_points)) / int(check_points)
-        theta = prob.eta + self.phi_dev(ph, tf) @ self.prog.P_phi.T
-        return float(segment_distances(self.prog.chain, theta).d.min()) - self.prog.clearance
-
-    def raise_margin(self, worst: float) -> None:
-        """Tighten the rows by 1.5 x the relative breach ``worst`` found between the instants."""
-        self.safety += 1.5 * worst + 1e-9
-        self.c = self.prog.clearance * (1.0 + self.safety)
-        self.jl = self.prog.joint_limit * (1.0 - self.safety)
-
-    @property
-    def n_rows(self) -> int:
-        return int(self.j_tau.size + self.c_tau.size)
-
-    def values(self, p: np.ndarray, gradient: bool):
-        prob = self.prog.prob
-        K, l = prob.K, prob.l
-        ph, _ = prob.split(p)
-        vals, grads = [], []
-        if self.j_tau.size:
-            dev = self.phi_dev(ph, self.j_tau)[np.arange(self.j_tau.size), self.j_idx]
-            phi = prob.phi_eta[self.j_idx] + dev
-            vals.append((self.jl - self.j_sign * phi) / self.prog.joint_limit)
-            if gradient:
-                G = np.zeros((self.j_tau.size, prob.n_params))
-                r = np.arange(self.j_tau.size)
-                for k in range(K):
-                    ck, sk = np.cos((k + 1) * self.j_tau), np.sin((k + 1) * self.j_tau)
-                    G[r, k * l + self.j_idx] = -self.j_sign * ck / self.prog.joint_limit
-                    G[r, K * l + k * l + self.j_idx] = self.j_sign * sk / self.prog.joint_limit
-                grads.append(G)
-        if self.c_tau.size:
-            pr = self.pairs[self.c_pair]
-            d, s, t = (a[:, 0] for a in self.prog._pair_distance(ph, self.c_tau[:, None], pr[:, 0], pr[:, 1]))
-            vals.append((d - self.c) / self.lmean)
-            if gradient:
-                theta = self.prog._theta_at(ph, self.c_tau)
-                grads.append(_clearance_grad(self.prog, theta, s, t, pr, self.c_tau) / self.lmean)
-        if not vals:
-            return np.zeros(0), np.zeros((0, prob.n_params))
-        v = np.concatenate(vals)
-        return v, (np.concatenate(grads, axis=0) if gradient else None)
-
-    def worst_violation(self, p: np.ndarray, check_points: int) -> float:
-        """The largest relative breach of the joint limit or the clearance on ``check_points`` instants."""
-        prob = self.prog.prob
-        ph, _ = prob.split(p)
-        tf = 2 * np.pi * np.arange(int(check_points)) / int(check_points)
-        dev = self.phi_dev(ph, tf)
-        worst = float(np.max(np.abs(prob.phi_eta + dev))) / self.prog.joint_limit - 1.0
-        if self.has_contact:
-            theta = prob.eta + dev @ self.prog.P_phi.T
-            worst = max(worst, 1.0 - float(segment_distances(self.prog.chain, theta).d.min()) / self.prog.clearance)
-        return worst
-
-
 # ------------------------------------------------------------------------------ CasADi callbacks
 def _callbacks(n: int, m: int, fg, jac):
     """CasADi callbacks for x -> (f, g) with exact Jacobians (kept alive by the returned tuple)."""
@@ -458,6 +254,7 @@ class _Run:
 
 def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, check_points: int, select_margin: float,
                max_iter: int, max_cpu_time: float, tol: float, max_rounds: int = 5, print_level: int = 0,
+               cover_margin: float = 0.0, aggregate_rho: tuple[float, ...] = (),
                mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None,
                mu_strategy: str = "adaptive", ipopt_options: dict | None = None) -> _Run:
     """Solve prog from z0 with IPOPT. Rounds: re-select the rows where the solution left the selected
@@ -466,7 +263,8 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
     import casadi as ca
 
     t0 = time.perf_counter()
-    rows = _DenseRules(prog, constraint_points, select_margin)
+    rows = _DenseRules(prog, constraint_points, select_margin, cover_margin)
+    aggs = [_AggregateRules(prog, constraint_points, r) for r in aggregate_rho]  # the first rounds, in turn
     prog.drop_identities(z0)
     z = np.array(z0, dtype=float)
     nz = z.size
@@ -490,18 +288,20 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
         widen = 1.0
     reselect = True
     n_eq = int(prog.eq(z).size)
-    for rounds in range(1, max_rounds + 1):  # noqa: B007 - read after the loop
-        if reselect:
+    for rounds in range(1, max_rounds + 1 + len(aggs)):  # noqa: B007 - read after the loop
+        first_agg = rounds <= len(aggs)  # every pair and joint, aggregated over the grid (rule_rows)
+        active = aggs[rounds - 1] if first_agg else rows
+        if reselect and not first_agg:
             rows.select(prog.p_of(z), widen)
             lam_g = lam_x = None
-        m = n_eq + int(has_amp) + rows.n_rows
+        m = n_eq + int(has_amp) + active.n_rows
         geo_cache: dict = {}
 
-        def geo(zz, gradient, geo_cache=geo_cache):
+        def geo(zz, gradient, geo_cache=geo_cache, active=active):
             key = (zz.tobytes(), gradient)
             if key not in geo_cache:
                 geo_cache.clear()
-                geo_cache[key] = rows.values(prog.p_of(zz), gradient)
+                geo_cache[key] = active.values(prog.p_of(zz), gradient)
             return geo_cache[key]
 
         def fg(zz, m=m):
@@ -537,8 +337,12 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
                 "ipopt.compl_inf_tol": tol, "ipopt.acceptable_tol": 10 * tol,
                 "ipopt.max_iter": int(max_iter), "ipopt.max_cpu_time": float(max_cpu_time),
                 "ipopt.mu_strategy": mu_strategy, "ipopt.bound_relax_factor": 0.0}
+        if first_agg:  # short first steps: from IPOPT's default curvature guess (scalar1) the first step of a K = 3
+            # power solve from the bending-rate optimum lost the speed row (primal infeasibility 1.01 from
+            # iteration 1 on, then restoration); with 100 it descended 2.04 -> 0.55 in 150 iterations, admissible
+            opts.update({"ipopt.limited_memory_initialization": "constant", "ipopt.limited_memory_init_val": 100.0})
         opts.update({f"ipopt.{k}": v for k, v in (ipopt_options or {}).items()})
-        if widen > 1.0:  # rows chosen far from the optimum: only get near it, the rows are chosen anew there
+        if widen > 1.0 or first_agg:  # far from the optimum: only get near it, the rows are chosen anew there
             opts.update({"ipopt.tol": 1e-6, "ipopt.dual_inf_tol": 1e-6, "ipopt.compl_inf_tol": 1e-6,
                          "ipopt.acceptable_tol": 1e-4, "ipopt.constr_viol_tol": 1e-8})
         kw = {}
@@ -561,9 +365,18 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
             inf_du, inf_pr, mu = float(its["inf_du"][-1]), float(its["inf_pr"][-1]), float(its["mu"][-1])
         z_new = np.asarray(sol["x"], dtype=float).ravel()
         if _DEBUG:
-            print(f"round {rounds}: rows {rows.n_rows}, widen {widen:.2f}, warm {lam_g is not None}, {status}, "
+            print(f"round {rounds}: rows {active.n_rows}{f' (aggregate, rho {active.rho:g})' if first_agg else ''}, widen {widen:.2f}, warm {lam_g is not None}, {status}, "
                   f"{int(st.get('iter_count', 0))} it, f {float(sol['f']):.6g}, {time.perf_counter() - t0:.1f} s",
                   flush=True)
+        if first_agg:  # from its end (if it kept the rules), the exact rows chosen near activity
+            worst = rows.worst_violation(prog.p_of(z_new), check_points) if np.all(np.isfinite(z_new)) else np.inf
+            if worst <= 1e-2:
+                z, widen, mu_init = z_new, 1.0, 1e-6
+            if _DEBUG:
+                print(f"round {rounds} (aggregate): worst violation {worst:.3g}, {'kept' if worst <= 1e-2 else 'dropped'}",
+                      flush=True)
+            reselect, lam_g = True, None
+            continue
         if not np.all(np.isfinite(z_new)):
             break
         worst = rows.worst_violation(prog.p_of(z_new), check_points)
@@ -640,6 +453,16 @@ def _starts_k1(posture, cost, prob1, target, starts, symmetric):
     return cand, abs(paper.mean_cost)
 
 
+def _sharpnesses(aggregate_rho) -> tuple[float, ...]:
+    """``aggregate_rho`` as a non-empty tuple of finite sharpnesses > 0, else ValueError."""
+    items = aggregate_rho if isinstance(aggregate_rho, (tuple, list)) else (aggregate_rho,)
+    ok = len(items) > 0 and all(isinstance(r, (int, float)) and not isinstance(r, bool) and np.isfinite(r) and r > 0
+                                for r in items)
+    if not ok:
+        raise ValueError(f"aggregate_rho must be > 0, a sequence of such sharpnesses, or None, got {aggregate_rho!r}")
+    return tuple(float(r) for r in items)
+
+
 def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = None, dynamics: str = "nonlinear",
                      harmonics: int = 1, rules: TaskRules | None = None, amplitude_bound: float | None = None,
                      symmetric: bool = False, starts: tuple[str, ...] = ONE_HARMONIC_STARTS,
@@ -649,7 +472,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                      tol: float = 1e-9, steady_velocity: bool = False, print_level: int = 0,
                      mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None,
                      restarts: int = 2, mu_strategy: str = "adaptive",
-                     ipopt_options: dict | None = None) -> IpoptSolution:
+                     ipopt_options: dict | None = None, cover_margin: float = 0.0,
+                     aggregate_rho: float | tuple[float, ...] | None = None) -> IpoptSolution:
     """The least-cost K-harmonic periodic gait under the task's rules, by IPOPT (module docstring).
 
     :param posture: a :class:`~swimenv.model.posture.NominalPosture`.
@@ -690,6 +514,18 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
     :param ipopt_options: more IPOPT options by name (without the ``ipopt.`` prefix), set after the solver's own,
         e.g. ``{"theta_max_fact": 0.1}`` (the filter refuses iterates whose constraint violation exceeds 0.1);
         the first round's and the warm starts' settings still apply over them.
+    :param cover_margin: >= 0, in mean half-lengths: besides the rows near contact, every pair of links that comes
+        within this distance of the clearance rule at the start (and at each re-selection) gets rows at its
+        two deepest instants (two grid instants either side). 0 (default): rows near contact only. A start far
+        from the optimum (a homotopy in the cost) can fold pairs that had no row, and the exchange then restarts
+        from the start with more rows, round after round.
+    :param aggregate_rho: a sharpness > 0, a sequence of them (e.g. ``(200, 2000)``), or None (default). Given,
+        each start's first rounds, one per sharpness in turn, impose every pair's clearance and every joint side's
+        limit on all ``constraint_points`` instants at once, as one smooth row each: the Kreisselmeier-Steinhauser
+        soft minimum of :class:`~swimenv.gait.rule_rows._AggregateRules` (conservative by at most
+        log(constraint_points)/rho mean half-lengths or joint limits). The exchange rounds on the exact rows then
+        start from the last one's end (each end is kept if it keeps the rules within 1 %). For a start far from the
+        optimum, e.g. another cost's optimum; the restarts from an end do not use it.
     :raises UnreachableTargetError: no start reaches an admissible point at the target speed.
     """
     from swimenv.gait.solver import _as_bilinear, mirror_map
@@ -723,6 +559,9 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
             for k, v in ipopt_options.items())):
         raise ValueError(f"ipopt_options must be a dict of IPOPT option names to numbers or strings, got "
                          f"{ipopt_options!r}")
+    rhos = () if aggregate_rho is None else _sharpnesses(aggregate_rho)
+    if not (np.isfinite(cover_margin) and cover_margin >= 0):
+        raise ValueError(f"cover_margin must be >= 0 (mean half-lengths), got {cover_margin!r}")
     if symmetric and mirror_map(posture.eta) is None:
         raise GaitError("symmetric=True needs a mirror-symmetric posture (e.g. the U posture)")
     unknown = set(starts) - {"frequency-scaled", "large-slow", "asymmetric", "amplitude"}
@@ -778,7 +617,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
             run = _ipopt_run(prog, z0, constraint_points=Mc, check_points=check_points, select_margin=select_margin,
                              max_iter=max_iter, max_cpu_time=max_cpu_time, tol=tol, print_level=print_level,
                              mu_init=mu_init, omega_bounds=omega_bounds, mu_strategy=mu_strategy,
-                             ipopt_options=ipopt_options)
+                             ipopt_options=ipopt_options, cover_margin=cover_margin,
+                             aggregate_rho=rhos)
             vals, _, x = prog.evaluate(run.z)
         except PeriodicSolveError:
             ends.append(StartResult(name, np.nan, np.nan, np.nan, np.inf, False, 0, False))
@@ -831,7 +671,7 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                                      select_margin=select_margin, max_iter=max_iter, max_cpu_time=max_cpu_time,
                                      tol=tol, steady_velocity=steady_velocity, print_level=print_level, mu_init=1e-6,
                                      omega_bounds=omega_bounds, restarts=int(restarts) - 1, mu_strategy=mu_strategy,
-                                     ipopt_options=ipopt_options)
+                                     ipopt_options=ipopt_options, cover_margin=cover_margin)
         except (UnreachableTargetError, PeriodicSolveError):
             again = None
         if again is not None and again.kkt_residual < kkt:
