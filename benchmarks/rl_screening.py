@@ -593,20 +593,27 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
     os.replace(tmp, path)
 
 
+TRAIN_ENDED_EARLY = "train_ended_early.json"  # committed beside the run: the monitor logs are not (.gitignore)
+
+
 def _training_ended_early(out: Path, last_share: float = 0.2) -> float | None:
     """Share of the training episodes in the last ``last_share`` of the run that ended before the
-    episode's length (monitor logs; None without them)."""
+    episode's length, from the monitor logs, written to :data:`TRAIN_ENDED_EARLY` so that a clone without the
+    logs reports it too; from that file without them; None without either."""
     files = sorted((out / "monitor").glob("*.monitor.csv")) if (out / "monitor").is_dir() else []
     lens: list[int] = []
     for f in files:
         with f.open() as fh:
             next(fh)
             lens += [int(r["l"]) for r in csv.DictReader(fh)]
+    kept = out / TRAIN_ENDED_EARLY
     if not lens:
-        return None
+        return json.loads(kept.read_text())["share"] if kept.exists() else None
     full = max(lens)
     tail = lens[int(len(lens) * (1 - last_share)):]
-    return sum(1 for n in tail if n < full) / len(tail)
+    share = sum(1 for n in tail if n < full) / len(tail)
+    kept.write_text(json.dumps({"share": share, "last_share": last_share, "episodes": len(tail)}) + "\n")
+    return share
 
 
 def _curve_trend(rows: list[dict]) -> float | None:

@@ -148,3 +148,20 @@ def test_the_stroke_in_decisions(scr, tmp_path):
     text = scr.write_table(cfg, list(rows.values()))
     table = text.split("decisions per stroke per seed |")[1]
     assert "| a | 20 | 62.8 | 5.00 |" in table and "| h-osc |" not in table  # servo levers only
+
+
+def test_training_ended_early_survives_without_the_monitor_logs(scr, tmp_path):
+    """The share is computed from the monitor logs (git-ignored) and kept in ``train_ended_early.json`` (committed),
+    which a clone without the logs reads: here 2 of the last 5 episodes (the last 20 % of 25) are short."""
+    run = tmp_path / "seed0"
+    (run / "monitor").mkdir(parents=True)
+    lens = [480] * 20 + [480, 100, 480, 37, 480]
+    (run / "monitor" / "0.monitor.csv").write_text('#{"t_start": 0}\nr,l,t\n'
+                                                   + "".join(f"-1.0,{n},0.1\n" for n in lens))
+    assert scr._training_ended_early(run) == pytest.approx(0.4)
+    import shutil
+
+    shutil.rmtree(run / "monitor")
+    assert scr._training_ended_early(run) == pytest.approx(0.4)
+    (run / scr.TRAIN_ENDED_EARLY).unlink()
+    assert scr._training_ended_early(run) is None
