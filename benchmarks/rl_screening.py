@@ -290,6 +290,15 @@ LEVERS: dict[str, Lever] = {
                                   "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--env-kwarg",
                                   "phase_clock=16"), env_id="swimenv/Leech-v0",
                                  optimum_cost=LEECH_OPTIMUM_COST),
+    # with the short speed average the on-target agents stroke at 2-4x the optimum's frequency, clock or not: a lead on
+    # whether the servo entry's exploration noise (log_std_init -2: set-point noise of sd 0.135 of each joint's
+    # range, every 12.5 ms) favours fast, small strokes that stay clear of the rules
+    "leech-o-tau-sd3": Lever("leech-l-dt12-tau with log_std_init -3 (set-point noise sd 0.050 of the range "
+                             "instead of 0.135)",
+                             (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                              "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
+                              f"policy_kwargs=dict(log_std_init=-3.0, {_NET})"), env_id="swimenv/Leech-v0",
+                             optimum_cost=LEECH_OPTIMUM_COST),
 }
 
 

@@ -26,6 +26,11 @@ changes is the solver and the form of the shape rules:
   instants gets its continuous extremal instant (a bracketing search) added to the constraint set,
   the near set is re-selected, and IPOPT is restarted from the solution. A returned gait is
   admissible on the check grid.
+* **Aggregated first rounds** (``aggregate_rho``). The near-contact rows are blind to pairs far from
+  contact at the start; from a start far from the optimum (another cost's optimum) the iterates folded
+  such pairs, and every exchange round restarted with more rows. Optionally the first rounds impose every
+  pair and joint at every grid instant through one Kreisselmeier-Steinhauser soft minimum each
+  (:mod:`swimenv.gait.rule_rows`), and the exchange on the exact rows starts from their end.
 
 Starts (:func:`solve_gait_ipopt`): for K = 1 the one-harmonic starts of
 :func:`~swimenv.gait.nonlinear.solve_nonlinear_gait`; for K > 1 continuation in K (the K - 1
