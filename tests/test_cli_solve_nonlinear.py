@@ -133,7 +133,7 @@ def test_homotopy_flags_reach_the_solver(small_json, tmp_path, capsys):
     f = tmp_path / "k1.json"
     f.write_text(json.dumps(d1))
     rc, out, _ = _run(capsys, ["solve", "--model", "nonlinear", "--links", "6", "--posture", "straight",
-                               "--start-from", str(f), "--mu-strategy", "monotone", "--aggregate-rho", "200,2000",
+                               "--start-from", str(f), "--mu-strategy", "monotone", "--aggregate-rho", "200,2000", "--lean-rows", "3",
                                "--json"])
     d = json.loads(out)
     assert rc == 0 and d["kkt_residual"] <= 1e-6 and d["admissible_400"] is True
@@ -147,6 +147,8 @@ def test_homotopy_flags_reach_the_solver(small_json, tmp_path, capsys):
     (["solve", "--model", "nonlinear", *SMALL, "--aggregate-rho", "nan"], "--aggregate-rho"),
     (["solve", "--model", "nonlinear", *SMALL, "--aggregate-rho", "200,big"], "--aggregate-rho must be numbers"),
     (["solve", "--model", "nonlinear", *SMALL, "--aggregate-rho", "200,-1"], "--aggregate-rho"),
+    (["solve", "--model", "nonlinear", *SMALL, "--lean-rows", "-1"], "--lean-rows"),
+    (["solve", "--lean-rows", "3"], "--lean-rows applies only with --model nonlinear"),
 ])
 def test_homotopy_flags_bad_input_one_line_exit_2(capsys, argv, match):
     rc, _out, err = _run(capsys, argv)

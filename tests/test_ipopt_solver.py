@@ -171,6 +171,9 @@ def test_bad_input(posture):
     for bad in (0.0, -5.0, np.inf, (), (200.0, -1.0), "200", True):
         with pytest.raises(ValueError, match="aggregate_rho must be > 0, a sequence"):
             solve_gait_ipopt(posture, "power", aggregate_rho=bad)
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="lean_rows must be an integer >= 0"):
+            solve_gait_ipopt(posture, "power", lean_rows=bad)
     with pytest.raises(ValueError, match="cover_margin must be >= 0"):
         solve_gait_ipopt(posture, "power", cover_margin=-1.0)
     with pytest.raises(GaitError):

@@ -100,3 +100,24 @@ def test_aggregate_first_round_reaches_the_certified_optimum():
         assert agg.admissible_2048.admissible
         assert agg.mean_cost == pytest.approx(ref.mean_cost, rel=1e-6)
         assert agg.rounds >= rounds  # the aggregate rounds and at least one exact round
+
+
+def test_lean_rows_keep_each_near_pair_at_its_deepest_instants(bending_k3):
+    """``lean=3``: a pair near contact keeps rows at its deepest instants (three either side) only: the same pairs
+    as the full selection, with fewer rows (measured here: 233 -> 101 clearance rows, 13 pairs; at the K = 3 power
+    gait from the aggregate rounds 1,118 -> 284)."""
+    prog, p, ph = bending_k3
+    full = _DenseRules(prog, 256, 0.6)
+    full.select(p)
+    lean = _DenseRules(prog, 256, 0.6, lean=3)
+    lean.select(p)
+    assert set(lean.c_pair.tolist()) == set(full.c_pair.tolist())
+    assert lean.c_tau.size < 0.5 * full.c_tau.size
+    dev = prog._phi_at(ph, lean.tau_c, 0)
+    d = segment_distances(prog.chain, prog.prob.eta + dev @ prog.P_phi.T).d
+    m = np.rint(lean.c_tau / (2 * np.pi) * 256).astype(int) % 256
+    for c in set(lean.c_pair.tolist()):
+        deepest = int(np.argmin(d[:, c]))
+        got = set(m[lean.c_pair == c].tolist())
+        assert {(deepest + o) % 256 for o in range(-3, 4)} <= got and len(got) <= 14
+    np.testing.assert_array_equal(lean.j_tau, full.j_tau)  # the joint rows are unchanged

@@ -62,6 +62,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "imposed at all instants as one smooth soft-minimum row each, one round per sharpness RHO "
                         "(e.g. 200,2000; conservative by at most log(256)/RHO), for a --start-from gait far from "
                         "the optimum, e.g. another cost's optimum")
+    p.add_argument("--lean-rows", type=int, default=None, metavar="W",
+                   help="with --model nonlinear: a pair near contact constrained at its deepest instants only, W grid "
+                        "instants either side (e.g. 3; default: every instant near contact), 0..64")
     p.add_argument("--joint-limit", type=float, default=None, metavar="RAD",
                    help="with --model nonlinear: max |phi_j| in rad, in (0, pi] (default 0.9 pi, the env's)")
     p.add_argument("--contact-clearance", type=float, default=None, metavar="M",
@@ -138,7 +141,7 @@ def solve_record(posture, cost: str, bound: float | None, symmetric: bool, *, ve
 def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *, harmonics: int = 1,
                      dynamics: str = "nonlinear", rules=None, starts=None, max_iter: int = 1500,
                      initial=None, mu_strategy: str | None = None,
-                     aggregate_rho: tuple[float, ...] | None = None) -> dict:
+                     aggregate_rho: tuple[float, ...] | None = None, lean_rows: int | None = None) -> dict:
     """Solve the nonlinear-model gait and return the JSON record of ``swimenv solve --model nonlinear``.
 
     Keys of the bilinear record that have no meaning here (lam, beta, one_minus_beta) are None;
@@ -162,6 +165,8 @@ def nonlinear_record(posture, cost: str, bound: float | None, symmetric: bool, *
         extra.update(mu_strategy="monotone", mu_init=1e-6)
     if aggregate_rho is not None:
         extra["aggregate_rho"] = tuple(aggregate_rho)
+    if lean_rows is not None:
+        extra["lean_rows"] = int(lean_rows)
     sol = solve_gait_ipopt(posture, cost, harmonics=harmonics, dynamics=dynamics, rules=rules,
                            amplitude_bound=bound, symmetric=symmetric,
                            starts=ONE_HARMONIC_STARTS if starts is None else tuple(starts), max_iter=max_iter,
@@ -244,13 +249,16 @@ def run(args: argparse.Namespace) -> int:
                                        ("--starts", args.starts is not None), ("--max-iter", args.max_iter is not None),
                                        ("--start-from", args.start_from is not None),
                                        ("--mu-strategy", args.mu_strategy is not None),
-                                       ("--aggregate-rho", args.aggregate_rho is not None))
+                                       ("--aggregate-rho", args.aggregate_rho is not None),
+                                       ("--lean-rows", args.lean_rows is not None))
                  if on]
         if given:
             raise ValueError(f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} only with --model "
                              "nonlinear (Theorem 1's bilinear solve "
                              "has no starts, iterations, harmonics or rules)")
     max_iter = 1500 if args.max_iter is None else int_in("--max-iter", args.max_iter, 1, MAX_ITER)
+    if args.lean_rows is not None:
+        int_in("--lean-rows", args.lean_rows, 0, 64)
     rhos = None
     if args.aggregate_rho is not None:
         try:
@@ -281,7 +289,8 @@ def run(args: argparse.Namespace) -> int:
         rules = TaskRules(joint_limit=jl, contact_clearance=args.contact_clearance)
         rec = nonlinear_record(posture, cost, bound, args.symmetric, harmonics=args.harmonics,
                                dynamics=args.dynamics, rules=rules, starts=starts, max_iter=max_iter,
-                               initial=initial, mu_strategy=args.mu_strategy, aggregate_rho=rhos)
+                               initial=initial, mu_strategy=args.mu_strategy, aggregate_rho=rhos,
+                               lean_rows=args.lean_rows)
     else:
         rec = solve_record(posture, cost, bound, args.symmetric)
         rec = {"model": "bilinear", "harmonics": 1, **rec,

@@ -259,7 +259,7 @@ class _Run:
 
 def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, check_points: int, select_margin: float,
                max_iter: int, max_cpu_time: float, tol: float, max_rounds: int = 5, print_level: int = 0,
-               cover_margin: float = 0.0, aggregate_rho: tuple[float, ...] = (),
+               cover_margin: float = 0.0, aggregate_rho: tuple[float, ...] = (), lean_rows: int = 0,
                mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None,
                mu_strategy: str = "adaptive", ipopt_options: dict | None = None) -> _Run:
     """Solve prog from z0 with IPOPT. Rounds: re-select the rows where the solution left the selected
@@ -268,7 +268,7 @@ def _ipopt_run(prog: _Programme, z0: np.ndarray, *, constraint_points: int, chec
     import casadi as ca
 
     t0 = time.perf_counter()
-    rows = _DenseRules(prog, constraint_points, select_margin, cover_margin)
+    rows = _DenseRules(prog, constraint_points, select_margin, cover_margin, lean_rows)
     aggs = [_AggregateRules(prog, constraint_points, r) for r in aggregate_rho]  # the first rounds, in turn
     prog.drop_identities(z0)
     z = np.array(z0, dtype=float)
@@ -478,7 +478,7 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                      mu_init: float | None = None, omega_bounds: tuple[float, float] | None = None,
                      restarts: int = 2, mu_strategy: str = "adaptive",
                      ipopt_options: dict | None = None, cover_margin: float = 0.0,
-                     aggregate_rho: float | tuple[float, ...] | None = None) -> IpoptSolution:
+                     aggregate_rho: float | tuple[float, ...] | None = None, lean_rows: int = 0) -> IpoptSolution:
     """The least-cost K-harmonic periodic gait under the task's rules, by IPOPT (module docstring).
 
     :param posture: a :class:`~swimenv.model.posture.NominalPosture`.
@@ -531,6 +531,10 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
         log(constraint_points)/rho mean half-lengths or joint limits). The exchange rounds on the exact rows then
         start from the last one's end (each end is kept if it keeps the rules within 1 %). For a start far from the
         optimum, e.g. another cost's optimum; the restarts from an end do not use it.
+    :param lean_rows: >= 0. 0 (default): every instant within ``select_margin`` of contact gets a row. k > 0: a pair
+        near contact gets rows at its (at most two) deepest instants in time only, k grid instants either side; the
+        exchange adds what breaks between them. A K = 3 power solve from the aggregate end had 1,245 rows at 2.7 s
+        an IPOPT iteration (IPOPT's factorisation of the dense rows), and 411-426 rows at 0.29 s with k = 3.
     :raises UnreachableTargetError: no start reaches an admissible point at the target speed.
     """
     from swimenv.gait.solver import _as_bilinear, mirror_map
@@ -565,6 +569,8 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
         raise ValueError(f"ipopt_options must be a dict of IPOPT option names to numbers or strings, got "
                          f"{ipopt_options!r}")
     rhos = () if aggregate_rho is None else _sharpnesses(aggregate_rho)
+    if isinstance(lean_rows, bool) or not isinstance(lean_rows, (int, np.integer)) or lean_rows < 0:
+        raise ValueError(f"lean_rows must be an integer >= 0 (grid instants), got {lean_rows!r}")
     if not (np.isfinite(cover_margin) and cover_margin >= 0):
         raise ValueError(f"cover_margin must be >= 0 (mean half-lengths), got {cover_margin!r}")
     if symmetric and mirror_map(posture.eta) is None:
@@ -623,7 +629,7 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                              max_iter=max_iter, max_cpu_time=max_cpu_time, tol=tol, print_level=print_level,
                              mu_init=mu_init, omega_bounds=omega_bounds, mu_strategy=mu_strategy,
                              ipopt_options=ipopt_options, cover_margin=cover_margin,
-                             aggregate_rho=rhos)
+                             aggregate_rho=rhos, lean_rows=int(lean_rows))
             vals, _, x = prog.evaluate(run.z)
         except PeriodicSolveError:
             ends.append(StartResult(name, np.nan, np.nan, np.nan, np.inf, False, 0, False))
@@ -676,7 +682,7 @@ def solve_gait_ipopt(posture, cost: str | Cost, *, target_speed: float | None = 
                                      select_margin=select_margin, max_iter=max_iter, max_cpu_time=max_cpu_time,
                                      tol=tol, steady_velocity=steady_velocity, print_level=print_level, mu_init=1e-6,
                                      omega_bounds=omega_bounds, restarts=int(restarts) - 1, mu_strategy=mu_strategy,
-                                     ipopt_options=ipopt_options, cover_margin=cover_margin)
+                                     ipopt_options=ipopt_options, cover_margin=cover_margin, lean_rows=lean_rows)
         except (UnreachableTargetError, PeriodicSolveError):
             again = None
         if again is not None and again.kkt_residual < kkt:

@@ -77,7 +77,7 @@ class _DenseRules:
     """Rule rows at chosen instants, values >= 0 feasible, and their exact p-gradients."""
 
     def __init__(self, prog: _Programme, constraint_points: int, select_margin: float,
-                 cover_margin: float = 0.0) -> None:
+                 cover_margin: float = 0.0, lean: int = 0) -> None:
         self.prog = prog
         prob = prog.prob
         self.lmean = float(np.mean(prog.chain.l_i))
@@ -87,6 +87,7 @@ class _DenseRules:
         self.tau_c = 2 * np.pi * np.arange(int(constraint_points)) / int(constraint_points)
         self.select_margin = float(select_margin) * self.lmean
         self.cover_margin = float(cover_margin) * self.lmean
+        self.lean = int(lean)  # > 0: a near pair's rows at its deepest instants only, this many either side
         self.pairs = prog.pairs
         self.has_contact = prog.clearance > 0 and prob.n >= 3
         # rows: clearance (tau, pair index), joints (tau, joint, sign)
@@ -119,7 +120,13 @@ class _DenseRules:
         if self.has_contact:
             theta = prob.eta + dev @ self.prog.P_phi.T
             d = segment_distances(self.prog.chain, theta).d  # (Mc, P)
-            near = d < self.c + widen * self.select_margin
+            if self.lean > 0:
+                deep = _deepest(d, self.c + widen * self.select_margin)
+                near = np.zeros_like(deep)
+                for o in range(-self.lean, self.lean + 1):
+                    near |= np.roll(deep, o, axis=0)
+            else:
+                near = d < self.c + widen * self.select_margin
             if self.cover_margin > 0:  # every pair within the cover: its deepest instants, two either side
                 deep = _deepest(d, self.c + self.cover_margin)
                 for o in (-2, -1, 0, 1, 2):
