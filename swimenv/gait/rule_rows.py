@@ -73,6 +73,14 @@ def _deepest(q: np.ndarray, bound: float, per_column: int = _MINIMA_PER_COLUMN) 
     return deep
 
 
+def _around(mask: np.ndarray, width: int) -> np.ndarray:
+    """``mask`` (M, C), periodic in M, widened by ``width`` instants either side."""
+    out = np.zeros_like(mask)
+    for o in range(-width, width + 1):
+        out |= np.roll(mask, o, axis=0)
+    return out
+
+
 class _DenseRules:
     """Rule rows at chosen instants, values >= 0 feasible, and their exact p-gradients."""
 
@@ -121,16 +129,11 @@ class _DenseRules:
             theta = prob.eta + dev @ self.prog.P_phi.T
             d = segment_distances(self.prog.chain, theta).d  # (Mc, P)
             if self.lean > 0:
-                deep = _deepest(d, self.c + widen * self.select_margin)
-                near = np.zeros_like(deep)
-                for o in range(-self.lean, self.lean + 1):
-                    near |= np.roll(deep, o, axis=0)
+                near = _around(_deepest(d, self.c + widen * self.select_margin), self.lean)
             else:
                 near = d < self.c + widen * self.select_margin
             if self.cover_margin > 0:  # every pair within the cover: its deepest instants, two either side
-                deep = _deepest(d, self.c + self.cover_margin)
-                for o in (-2, -1, 0, 1, 2):
-                    near |= np.roll(deep, o, axis=0)
+                near |= _around(_deepest(d, self.c + self.cover_margin), 2)
             cm, ca_ = np.nonzero(near)
             self.c_tau, self.c_pair = self.tau_c[cm], ca_.astype(int)
 
