@@ -327,6 +327,33 @@ def test_residual_wrapper_adds_a_bounded_correction():
         ResidualVecEnv(base, ex, scale=0.0)
 
 
+def test_hold_base_keeps_a_noisy_torque_agent_alive_where_raw_torques_end_by_contact():
+    """residual expert "hold" (issue 20 item 4): the expert's joint PD to the nominal posture, no gait. Raw
+    torque noise of 3 % of the range ends an episode by self-contact within 0.3 s (measured: 78 ms, seed 0);
+    on the hold, noise of 10 % of the range (scale 1: the correction spans the whole range) keeps every body
+    going for 0.5 s, near the posture (no stroke: the speed stays below 5 mm/s)."""
+    from swimenv.rl.residual import ResidualVecEnv
+    from swimenv.rl.train import make_venv
+
+    rng = np.random.default_rng(0)
+    kw = {"episode_seconds": 0.5, "dynamics": "nonlinear"}
+    raw = make_venv(ENV, 2, 0, kw)
+    raw.reset()
+    ended = np.zeros(2, dtype=bool)
+    for _ in range(300):
+        _, _, dones, _ = raw.step((0.03 * rng.standard_normal((2, 17))).astype(np.float32))
+        ended |= dones
+    assert ended.all()  # every raw-torque body ended by contact within 0.3 s
+    held = ResidualVecEnv(make_venv(ENV, 2, 0, kw), "hold", scale=1.0)
+    held.reset()
+    for step in range(499):
+        _, _, dones, infos = held.step((0.1 * rng.standard_normal((2, 17))).astype(np.float32))
+        assert not dones.any(), step
+    assert max(abs(i["v_x"]) for i in infos) < 5e-3
+    with pytest.raises(ValueError, match="'hold'"):
+        ResidualVecEnv(make_venv(ENV, 1, 0, kw), "holdd")
+
+
 def test_residual_agent_trains_on_the_expert_and_evaluates(tmp_path, capsys):
     out = tmp_path / "res"
     assert main(["train", "--env", ENV, "--mode", "residual", "--dynamics", "bilinear", "--timesteps", "128",

@@ -13,6 +13,13 @@ agent starts as the expert. The agent's observation is the env's observation fol
 expert's action (``include_expert_action``, on by default): the expert's action carries the gait
 phase, which the body state alone gives only ambiguously.
 
+With ``expert="hold"`` the base is no gait at all: a joint PD that holds the nominal posture (the
+expert's gains, no stroke, no feedforward). That is the stabilising inner loop a torque-mode agent
+trained from scratch needs (issue 20 item 4): raw torques of 1 % of the range as white noise end an
+episode by self-contact within 0.3 s, because nothing restores a light link's angle; on the hold, noise
+of 10 % of the range leaves the body near its posture for 2 s. The agent's correction (``scale`` 1:
+the whole range) is then the stroke, learned from nothing.
+
 The wrapper sits below VecNormalize (the expert needs raw observations). ``info["expert_action"]``
 holds the expert part and ``info["residual_action"]`` the applied correction, both in action units.
 
@@ -33,9 +40,20 @@ def make_expert_for(env, matched: bool | str = "auto"):
 
     :param matched: True = speed-matched, False = the paper's gait, ``"auto"`` = speed-matched on
         the nonlinear body and the paper's gait on the bilinear one (where it is optimal and
-        already reaches the target speed).
+        already reaches the target speed), ``"hold"`` = no gait: the expert's joint PD holding the
+        nominal posture (amplitude scale 0, no feedforward).
     """
     from swimenv.expert import ExpertPolicy, _core_of
+
+    if matched == "hold":
+        kw = {"scale": 0.0, "feedforward": False}
+        try:
+            return ExpertPolicy.from_env(env, **kw)
+        except TypeError:
+            envs = getattr(env, "envs", None)
+            if not envs:
+                raise
+            return ExpertPolicy.from_env(envs[0], **kw)
 
     if matched == "auto":
         try:
@@ -68,18 +86,20 @@ class ResidualVecEnv(VecEnvWrapper):
 
     :param venv: the SB3 VecEnv of the swimmer (raw observations, Box action space in [-1, 1]).
     :param expert: the base policy (``predict(obs, state, episode_start, deterministic=True)``), or
-        ``"matched"`` / ``"plain"`` / ``"auto"``: the speed-matched / paper's expert built for
-        ``venv``'s env, ``auto`` = matched on nonlinear and plain on bilinear dynamics (the form used
-        by ``vec_env_wrapper`` entries of ``baselines/*.yml``, also by rl-zoo).
+        ``"matched"`` / ``"plain"`` / ``"auto"`` / ``"hold"``: the speed-matched / paper's expert built for
+        ``venv``'s env, ``auto`` = matched on nonlinear and plain on bilinear dynamics, ``hold`` = a PD
+        that holds the nominal posture, no gait (the form used by ``vec_env_wrapper`` entries of
+        ``baselines/*.yml``, also by rl-zoo).
     :param scale: bound of the correction as a fraction of the action range, in (0, 2].
     :param include_expert_action: append the expert's action to the observation.
     """
 
     def __init__(self, venv: VecEnv, expert="auto", scale: float = 0.2, include_expert_action: bool = True) -> None:
         if isinstance(expert, str):
-            if expert not in ("matched", "plain", "auto"):
-                raise ValueError(f"residual expert must be 'matched', 'plain' or 'auto', got {expert!r}")
-            expert = make_expert_for(venv, matched={"matched": True, "plain": False, "auto": "auto"}[expert])
+            if expert not in ("matched", "plain", "auto", "hold"):
+                raise ValueError(f"residual expert must be 'matched', 'plain', 'auto' or 'hold', got {expert!r}")
+            expert = make_expert_for(venv, matched={"matched": True, "plain": False, "auto": "auto",
+                                                    "hold": "hold"}[expert])
         if not (np.isfinite(scale) and 0 < scale <= 2):
             raise ValueError(f"residual scale must be in (0, 2], got {scale!r}")
         act = venv.action_space
