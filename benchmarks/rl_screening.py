@@ -172,6 +172,20 @@ LEVERS: dict[str, Lever] = {
                           "the first stage a curriculum on contact_clearance would start from",
                           ("--mode", "torque", "--env-kwarg", "phase_clock=gait", "--env-kwarg",
                            "contact_clearance=0")),
+    # t-clock's episodes all ended within 0.2 s: raw torques of 1 % of the range as white noise end an episode by
+    # self-contact within 0.3 s, nothing restores a light link's angle. residual mode on expert "hold" (the expert's
+    # joint PD to the nominal posture, no gait, no feedforward) is that restoring inner loop; the agent's correction
+    # spans the whole torque range (scale 1), so the stroke is learned from nothing. 1 ms decisions (the PD must
+    # run at 1 ms), the torque entry's gamma 0.9995 / gae_lambda 0.99, the screening's 6 s episodes, 0.25 s speed
+    # average and a 25 rad/s clock; noise sd 0.05 of the range (log_std_init -3: on the hold, 0.1 kept every body)
+    "t-hold": Lever("torque mode on a posture-holding joint PD (residual mode, expert hold, correction scale 1: "
+                    "the whole torque range), 1 ms decisions, phase_clock=25, speed_tau=0.25, 6 s episodes, "
+                    "log_std_init -3",
+                    ("--mode", "residual", "--hyper",
+                     'vec_env_wrapper=[{"swimenv.rl.residual.ResidualVecEnv": {"scale": 1.0, "expert": "hold"}}]',
+                     "--hyper", "learning_rate=lin_3e-4", "--env-kwarg", "episode_seconds=6", "--env-kwarg",
+                     "speed_tau=0.25", "--env-kwarg", "phase_clock=25", "--hyper",
+                     f"policy_kwargs=dict(log_std_init=-3.0, {_NET})")),
     # session 8: the oscillator with decisions of 100 ms on the -v1 reward. The speed term sees the
     # centre-of-mass velocity through a 1 s average, so an action's effect on it arrives ~1 s (50
     # decisions of 20 ms) later, beyond the 0.5 s horizon (gamma 0.96) of every 20 ms lever: those
@@ -299,6 +313,20 @@ LEVERS: dict[str, Lever] = {
                               "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
                               f"policy_kwargs=dict(log_std_init=-3.0, {_NET})"), env_id="swimenv/Leech-v0",
                              optimum_cost=LEECH_OPTIMUM_COST),
+    # leech-o-tau-sd3's curves were still falling when lin_3e-4 reached 0 at 1M (seed 1: 0.289 mW at 600k, 0.257 at
+    # 800k, 0.234 at 1M, its frequency 36.7 -> 29.5 rad/s): the same lever from scratch with a 3M budget
+    # (--timesteps 3000000; the learning rate then decays over 3M)
+    "leech-o-tau-sd3-3m": Lever("leech-o-tau-sd3 with a 3M budget (from scratch, --timesteps 3000000)",
+                                (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                                 "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
+                                 f"policy_kwargs=dict(log_std_init=-3.0, {_NET})"), env_id="swimenv/Leech-v0",
+                                optimum_cost=LEECH_OPTIMUM_COST),
+    # leech-o-tau-sd3 stroked at 29.6-31.4 rad/s (against 35-49 at sd 0.135) at 1.62-1.88x: the same noise level on the
+    # Jellyfish, whose l-dt12-tau agents stroked at 39.7-88 rad/s
+    "o-tau-sd3": Lever("l-dt12-tau with log_std_init -3 (set-point noise sd 0.050 of the range instead of 0.135)",
+                       (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                        "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
+                        f"policy_kwargs=dict(log_std_init=-3.0, {_NET})")),
 }
 
 
