@@ -14,6 +14,8 @@ residual (relative projected gradient) and the admissibility on 400 and 2048 ins
     python experiments/convergence_in_k.py --render        # markdown + figure from the JSON
     python experiments/convergence_in_k.py --cells Jellyfish/power --omega-path 3:22,19,16.5
                                                            # K = 3 by continuation in the frequency
+    python experiments/convergence_in_k.py --cells Jellyfish/power --import experiments/results/power_k3_homotopy.json
+                                                           # a certified `swimenv solve --json` record as a row
 
 Writes experiments/results/convergence_in_k.{json,md}, experiments/results/cost_speed_curve.json and
 docs/figures/convergence_in_k.png. One core.
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import time
 
@@ -294,6 +297,85 @@ def omega_path(cell: str, k: int, omegas: tuple[float, ...]) -> None:
         save(OUT_JSON, res)
 
 
+IMPORT_RTOL = 1e-4  # an imported record's cost and speed, re-solved on twice the collocation points
+
+
+def import_record(cell: str, path: str) -> None:
+    """A certified ``swimenv solve --model nonlinear --json`` record (e.g. the README's K = 3 power homotopy,
+    ``experiments/results/power_k3_homotopy.json``) as the cell's K row: the slow paths (a homotopy in the
+    cost, aggregated rules) run through the command line, and the study keeps their certified ends beside its
+    own rows. Refused with a ValueError (one line, nothing written) unless the record is the cell's problem (cost, posture,
+    links, speed, dynamics, rules), certified (KKT residual <= 1e-6, admissible on 400 instants) and still
+    admissible on 2048 instants, and unless its cost and speed agree within :data:`IMPORT_RTOL` with the
+    periodic solution of eq. (1) (eq. 3 on the bilinear cell) on twice the solver's collocation points. The
+    row replaces the cell's K row and drops the rows above K (they were solved from another K row); the cell
+    must have its K - 1 row."""
+    from swimenv.gait.ipopt_solver import admissibility
+    from swimenv.gait.periodic import PeriodicProblem
+    from swimenv.gait.solver import _as_bilinear
+    from swimenv.model import Chain
+
+    posture_name, cost, _, _ = CELLS[cell]
+    try:
+        with open(path) as fh:
+            rec = json.load(fh)
+        k, ph, w = int(rec["harmonics"]), phasors_of(rec), float(rec["omega"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"--import: cannot read a swimenv solve --json record from {path!r} ({exc})") from None
+    posture = make_posture(posture_name, BodyParams(), SPEED)
+    rules = rules_of(cell)
+    want = {"model": "nonlinear", "cost": cost, "posture": posture_name, "links": BodyParams().n_links,
+            "speed": SPEED, "dynamics": dynamics_of(cell), "symmetric": False,
+            "amplitude_bound": rules.amplitude_bound}
+    bad = [f"{key} {rec.get(key)!r} (the cell's: {val!r})" for key, val in want.items() if rec.get(key) != val]
+    for key, val in (("joint_limit", rules.joint_limit), ("contact_clearance", rules.clearance_for(posture.body))):
+        if not (isinstance(rec.get(key), (int, float)) and math.isclose(rec[key], val, rel_tol=1e-9)):
+            bad.append(f"{key} {rec.get(key)!r} (the cell's: {val!r})")
+    if bad:
+        raise ValueError(f"--import: {path} is not the {cell} problem: {'; '.join(bad)}")
+    if not (rec.get("kkt_residual") is not None and rec["kkt_residual"] <= KKT_TARGET and rec.get("admissible_400")):
+        raise ValueError(f"--import: {path} is not certified (KKT {rec.get('kkt_residual')}, admissible on 400 "
+                         f"instants {rec.get('admissible_400')}): only certified records are imported")
+    a400, a2048 = admissibility(posture, ph, rules, 400), admissibility(posture, ph, rules, 2048)
+    if not a2048.admissible:
+        raise ValueError(f"--import: {path} breaks the rules on 2048 instants (closest links "
+                         f"{1e3 * a2048.min_clearance:.4f} mm, peak joint {a2048.peak_joint_angle:.4f} rad)")
+    body = Chain(posture.body)
+    prob = PeriodicProblem(body, posture.eta, cost, harmonics=k, points=2 * (12 * k + 13),
+                           dynamics=dynamics_of(cell), bilinear=_as_bilinear(posture))
+    pp = prob.join(ph, w)
+    x, lu = prob.solve(pp)
+    vals = prob.functionals(pp, x, lu, gradient=False)[0]
+    vx = float(prob.state(pp, x).v_mean[0])
+    for name, got, have in (("cost", float(vals["cost"]), float(rec["mean_cost"])), ("v_x", vx, SPEED)):
+        if not math.isclose(got, have, rel_tol=IMPORT_RTOL):
+            raise ValueError(f"--import: {path}'s {name} {have:.7g} is {got:.7g} on {prob.M} collocation points "
+                             f"(more than {IMPORT_RTOL:g} apart)")
+    res = load(OUT_JSON)
+    rows = res.setdefault("cells", {}).setdefault(cell, {"rows": [], "done": False})["rows"]
+    if not any(r.get("K") == k - 1 and "cost" in r for r in rows):
+        raise ValueError(f"--import: {cell} has no K = {k - 1} row: solve it first")
+    r = {"K": k, "cost": float(rec["mean_cost"]), "omega": w, "v_x": float(rec["v_" + dynamics_of(cell)]),
+         "peak_joint_angle": float(rec["peak_joint_angle"]), "min_clearance": a2048.min_clearance,
+         "amplitude": float(rec["amplitude_sq"]), "kkt_residual": float(rec["kkt_residual"]),
+         "kkt_programme": float(rec["kkt_programme"]), "dual_infeasibility": float(rec["dual_infeasibility"]),
+         "complementarity": float(rec["complementarity"]), "primal_infeasibility": None,
+         "status": rec.get("ipopt_status"), "iterations": rec.get("ipopt_iterations"), "rounds": None,
+         "n_constraints": None, "rule_margin": float(rec["rule_margin"]), "admissible_400": bool(a400.admissible),
+         "admissible_2048": True, "clearance_400": a400.min_clearance,
+         "speed_multiplier": float(rec["speed_multiplier"]), "start": f"{rec.get('start')} (swimenv solve)",
+         "starts": [], "seconds": float(rec["solve_seconds"]), "mirror_symmetric": bool(rec["mirror_symmetric"]),
+         "joint_phasors": rec["joint_phasors"],
+         "imported": {"file": path, "check_points": prob.M, "check_cost": float(vals["cost"]), "check_v_x": vx}}
+    while rows and rows[-1].get("K", 0) >= k:
+        rows.pop()
+    rows.append(r)
+    save(OUT_JSON, res)
+    log(cell, f"K = {k} imported from {path}: cost {r['cost']:.7g} (on {prob.M} points {vals['cost']:.7g}), "
+        f"v_x {vx:.7g}, KKT {r['kkt_residual']:.2g}, closest links {1e3 * a2048.min_clearance:.4f} mm on 2048 "
+        "instants")
+
+
 def best_row(rows: list[dict]) -> dict:
     ok = [r for r in rows if "cost" in r and r["admissible_2048"]]
     return min(ok, key=lambda r: r["cost"])
@@ -452,12 +534,21 @@ def main() -> None:
     ap.add_argument("--render", action="store_true", help="only the markdown and the figure")
     ap.add_argument("--omega-path", metavar="K:W1,W2,...", default=None,
                     help="K harmonics of the (one) cell by continuation in the frequency through W1, W2, ... rad/s")
+    ap.add_argument("--import", dest="import_json", metavar="JSON", default=None,
+                    help="add a certified `swimenv solve --model nonlinear --json` record as the (one) cell's K row")
     a = ap.parse_args()
     cells = [c.strip() for c in a.cells.split(",") if c.strip()]
     unknown = [c for c in cells if c not in CELLS]
     if unknown:
         raise SystemExit(f"unknown cells {unknown}; choose from {list(CELLS)}")
-    if a.omega_path:
+    if a.import_json:
+        if len(cells) != 1:
+            ap.error("--import needs exactly one cell (--cells)")
+        try:
+            import_record(cells[0], a.import_json)
+        except ValueError as exc:
+            ap.error(str(exc))
+    elif a.omega_path:
         try:
             k_txt, ws = a.omega_path.split(":")
             k, omegas = int(k_txt), tuple(float(w) for w in ws.split(","))

@@ -96,3 +96,20 @@ def test_best_k_gait_takes_only_certified_rows(tmp_path):
     assert phasors.shape == (1, 17) and phasors[0, 0] == 0.1 + 0.2j and omega == 25.0
     assert grid.best_k_gait("swimenv/Jellyfish-v0", "power", "bilinear", path=p) is None
     assert grid.best_k_gait("swimenv/Leech-v0", "power", "nonlinear", path=p) is None
+
+
+def test_best_k_gait_leaves_out_imported_rows(tmp_path):
+    """An imported `swimenv solve` record (convergence_in_k.py --import) is a best-known cost, not the tracked
+    yardstick: the expert's margin solve from it is too slow for a study job (grid.best_k_gait)."""
+    ph = [[[0.1, 0.2]] * 17]
+    rows = [{"K": 1, "cost": 6.5e-4, "omega": 25.0, "kkt_residual": 1e-9, "admissible_400": True, "joint_phasors": ph},
+            {"K": 2, "cost": 5.6e-4, "omega": 24.0, "kkt_residual": 1e-9, "admissible_400": True, "joint_phasors": ph * 2},
+            {"K": 3, "cost": 4.6e-4, "omega": 15.7, "kkt_residual": 7.8e-7, "admissible_400": True,
+             "joint_phasors": ph * 3, "imported": {"file": "experiments/results/power_k3_homotopy.json"}}]
+    p = tmp_path / "conv.json"
+    p.write_text(json.dumps({"cells": {"Jellyfish/power": {"rows": rows}}}))
+    b = grid.best_k_gait("swimenv/Jellyfish-v0", "power", "nonlinear", path=p)
+    assert b["harmonics"] == 2 and b["mean_cost"] == 5.6e-4
+    rows[2].pop("imported")
+    p.write_text(json.dumps({"cells": {"Jellyfish/power": {"rows": rows}}}))
+    assert grid.best_k_gait("swimenv/Jellyfish-v0", "power", "nonlinear", path=p)["harmonics"] == 3

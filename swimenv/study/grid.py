@@ -316,7 +316,13 @@ def cell_done(cfg: Config, cell: Cell, seed: int) -> bool:
 def best_k_gait(env_id: str, cost: str, dynamics: str, path: Path = CONVERGENCE) -> dict | None:
     """The least-cost certified optimum of a cell over K (``experiments/convergence_in_k.py``'s rows with a
     KKT residual <= 1e-6, admissible on 400 instants a period): ``{"harmonics": K, "mean_cost", "omega",
-    "initial": [("best-K", phasors (K, l) complex, omega)]}``, or None when the cell has no such row."""
+    "initial": [("best-K", phasors (K, l) complex, omega)]}``, or None when the cell has no such row.
+
+    Rows imported from a ``swimenv solve`` record (``convergence_in_k.py --import``, key ``imported``) are the
+    cell's best-known costs but not its tracked yardstick: the expert re-solves the gait under its 5 % rule
+    margin from the row, and from the imported K = 3 power record (``experiments/results/
+    power_k3_homotopy.json``) that solve had not returned after 40 min on one core (session 12), too long for
+    a study job. The tracked yardstick stays the least-cost row the study solved itself."""
     raw = _load(Path(path)) or {}
     env = env_id.split("/")[-1].split("-v")[0]
     for name, cell in (raw.get("cells") or {}).items():
@@ -324,7 +330,7 @@ def best_k_gait(env_id: str, cost: str, dynamics: str, path: Path = CONVERGENCE)
         if parts[0] != env or parts[1] != cost or (parts[2] if len(parts) > 2 else "nonlinear") != dynamics:
             continue
         rows = [r for r in cell.get("rows", []) if r.get("kkt_residual") is not None and r["kkt_residual"] <= KKT_MAX
-                and r.get("admissible_400") and r.get("joint_phasors")]
+                and r.get("admissible_400") and r.get("joint_phasors") and not r.get("imported")]
         if not rows:
             return None
         r = min(rows, key=lambda r: r["cost"])
