@@ -366,7 +366,7 @@ def import_record(cell: str, path: str) -> None:
          "speed_multiplier": float(rec["speed_multiplier"]), "start": f"{rec.get('start')} (swimenv solve)",
          "starts": [], "seconds": float(rec["solve_seconds"]), "mirror_symmetric": bool(rec["mirror_symmetric"]),
          "joint_phasors": rec["joint_phasors"],
-         "imported": {"file": path, "check_points": prob.M, "check_cost": float(vals["cost"]), "check_v_x": vx}}
+         "imported": {"file": os.path.relpath(path), "check_points": prob.M, "check_cost": float(vals["cost"]), "check_v_x": vx}}
     while rows and rows[-1].get("K", 0) >= k:
         rows.pop()
     rows.append(r)

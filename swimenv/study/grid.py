@@ -321,8 +321,8 @@ def best_k_gait(env_id: str, cost: str, dynamics: str, path: Path = CONVERGENCE)
     Rows imported from a ``swimenv solve`` record (``convergence_in_k.py --import``, key ``imported``) are the
     cell's best-known costs but not its tracked yardstick: the expert re-solves the gait under its 5 % rule
     margin from the row, and from the imported K = 3 power record (``experiments/results/
-    power_k3_homotopy.json``) that solve had not returned after 40 min on one core (session 12), too long for
-    a study job. The tracked yardstick stays the least-cost row the study solved itself."""
+    power_k3_homotopy.json``) that solve was still in its first IPOPT run after 38 min of CPU (session 12), too long
+    for a study job. The tracked yardstick stays the least-cost row the study solved itself."""
     raw = _load(Path(path)) or {}
     env = env_id.split("/")[-1].split("-v")[0]
     for name, cell in (raw.get("cells") or {}).items():
