@@ -5,23 +5,17 @@ written)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
+from conftest import REPO as ROOT, experiment_script
 
 
 @pytest.fixture(scope="module")
 def conv():
-    spec = importlib.util.spec_from_file_location("convergence_in_k", ROOT / "experiments" / "convergence_in_k.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["convergence_in_k"] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return experiment_script("convergence_in_k")
 
 
 K3 = ROOT / "experiments" / "results" / "power_k3_homotopy.json"  # the README's certified K = 3 power record
