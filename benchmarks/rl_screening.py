@@ -63,6 +63,9 @@ class Config:
     :param target_speed: the target v_x, m/s.
     :param results: the table's stem (``.json`` and ``.md`` are written).
     :param figure: the learning-curve figure.
+    :param frequency_floor: the least-cost one-harmonic gait at fixed frequencies on the protocol's body
+        (``python experiments/cost_at_frequency.py``), which splits an agent's cost into its frequency's and
+        its shape's share (:func:`frequency_floor`).
     """
 
     env_id: str = "swimenv/Jellyfish-v0"
@@ -79,6 +82,7 @@ class Config:
     target_speed: float = -0.1
     results: Path = REPO / "experiments" / "results" / "rl_screening"
     figure: Path = REPO / "docs" / "figures" / "rl_screening_curves.png"
+    frequency_floor: Path = REPO / "experiments" / "results" / "cost_at_frequency.json"
 
 
 @dataclass(frozen=True)
@@ -327,6 +331,48 @@ LEVERS: dict[str, Lever] = {
                        (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
                         "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
                         f"policy_kwargs=dict(log_std_init=-3.0, {_NET})")),
+    # o-tau-sd3's agents swam on target in 2 of 3 seeds but stroked at 57-84 rad/s (the optimum: 25), and their cost
+    # went with the frequency (2.54-4.63x): at a fixed speed v ~ omega A^2 and power ~ omega^2 A^2, so power ~ omega v.
+    # On the Leech the same lever went from 1.62-1.88x at 1M to 1.18x at 3M: the Jellyfish's lever with 3M
+    "o-tau-sd3-3m": Lever("o-tau-sd3 with a 3M budget (from scratch, --timesteps 3000000)",
+                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                           "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
+                           f"policy_kwargs=dict(log_std_init=-3.0, {_NET})")),
+    # m-clock-stroke stroked at its clock's 25 rad/s but did not grow the stroke (4.5 mm/s at 1M) with v0's 0.95 s
+    # speed average, past the 0.5 s horizon; speed_tau=0.25 made the other servo levers swim: the two together ask
+    # whether the random clock stroke then climbs toward the least-cost stroke at the clock's frequency
+    # saddle_probe: around the K = 1 optimum, set-point noise of sd 0.01 of the range ends 54 % of the episodes (the
+    # optimum lies on the clearance rule), so a stochastic policy keeps a margin that grows with its noise; on the
+    # Leech sd 0.050 (o-tau-sd3) stroked slower and cheaper than 0.135. The next step down: sd 0.018
+    "q-tau-sd4": Lever("l-dt12-tau with log_std_init -4 (set-point noise sd 0.018 of the range)",
+                       (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                        "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
+                        f"policy_kwargs=dict(log_std_init=-4.0, {_NET})")),
+    # the per-stroke gait interface holds every one-harmonic gait (CMA-ES climbs it from no stroke to 1.07-1.12x), but
+    # PPO's mean started at no stroke (SB3's init), where v(-B) = v(B) makes the return's gradient in the mean vanish:
+    # 0.1 mm/s after 30,720 strokes. swimenv.rl.stroke_policy draws the action layer's bias at random (a random
+    # initial stroke of sd 0.05 of the range per phasor entry), off the saddle, where the gradient is ~ Q B
+    "r-gait-stroke": Lever("the per-stroke gait interface (baselines/ppo.yml gait entry: one decision a stroke, 32 "
+                           "bodies x 32 strokes a rollout, gamma 0.9, 6 s episodes) with a random initial stroke "
+                           "(swimenv.rl.stroke_policy.RandomStrokePolicy, stroke_init 0.05) and lin_3e-4; steps are "
+                           "strokes",
+                           ("--mode", "gait", "--hyper", "learning_rate=lin_3e-4", "--hyper",
+                            "policy=swimenv.rl.stroke_policy:RandomStrokePolicy", "--hyper",
+                            "policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.05, activation_fn=nn.Tanh, "
+                            "net_arch=dict(pi=[64, 64], vf=[64, 64]))")),
+    # r-gait-stroke's random stroke (sd 0.05 of the range) swam ~0 mm/s for its first 40k strokes: CMA-ES climbs this
+    # interface from no stroke with sigma0 0.2, an exploration that reaches strokes which swim; PPO's at that sd
+    "r-gait-sd2": Lever("r-gait-stroke with log_std_init -1.6 (exploration sd 0.20 of the range, CMA-ES's sigma0)",
+                        ("--mode", "gait", "--hyper", "learning_rate=lin_3e-4", "--hyper",
+                         "policy=swimenv.rl.stroke_policy:RandomStrokePolicy", "--hyper",
+                         "policy_kwargs=dict(log_std_init=-1.6, stroke_init=0.05, activation_fn=nn.Tanh, "
+                         "net_arch=dict(pi=[64, 64], vf=[64, 64]))")),
+    "p-stroke-tau": Lever("m-clock-stroke + speed_tau=0.25 (a random initial stroke at a 25 rad/s clock, and the "
+                          "speed average inside the horizon)",
+                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                           "episode_seconds=6", "--env-kwarg", "phase_clock=25", "--env-kwarg", "speed_tau=0.25",
+                           "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+                           f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, {_NET})")),
 }
 
 
@@ -740,6 +786,23 @@ def _fmt(x, scale=1.0, nd=1):
     return "–" if x is None or not math.isfinite(x) else f"{scale * x:.{nd}f}"
 
 
+def frequency_floor(cfg: Config, omega: float | None) -> float | None:
+    """C*(omega) / C*: the least-cost one-harmonic gait at the fixed frequency ``omega`` on the protocol's body,
+    over the free K = 1 optimum, interpolated linearly between the computed frequencies of
+    ``cfg.frequency_floor`` (the free optimum is the point of ratio 1). None outside them, for no frequency, or
+    when the file is missing. An agent's cost / C* is then its frequency's share times its shape's,
+    cost / C*(omega).
+    """
+    if omega is None or not math.isfinite(omega) or not cfg.frequency_floor.exists():
+        return None
+    d = json.loads(cfg.frequency_floor.read_text())
+    pts = sorted([(d["free"]["omega"], 1.0)] + [(p["omega"], p["ratio"]) for p in d.get("points", [])])
+    for (w0, r0), (w1, r1) in zip(pts, pts[1:]):
+        if w0 <= omega <= w1:
+            return r0 + (r1 - r0) * (omega - w0) / (w1 - w0)
+    return None
+
+
 def write_table(cfg: Config, rows: list[dict]) -> str:
     """The Markdown table (and the JSON) of the screening."""
     from swimenv.rl.records import write_json_atomic
@@ -769,16 +832,26 @@ def write_table(cfg: Config, rows: list[dict]) -> str:
             f"body says so, with that body's K = 1 optimum).\n"
             f"Made by `python benchmarks/rl_screening.py --report`.\n\n")
     # the stroke in decisions: a servo policy (no oscillator) makes its stroke as a limit cycle of its own loop
-    strokes = ["| lever | decision period (ms) | gait frequency (rad/s) per seed | decisions per stroke per seed |",
-               "|---|---|---|---|"]
+    strokes = ["| lever | decision period (ms) | gait frequency (rad/s) per seed | decisions per stroke per seed "
+               "| frequency's share C*(omega) / C* per seed | shape's share cost / C*(omega) per seed |",
+               "|---|---|---|---|---|---|"]
     for r in rows:
         ss = [s for s in r["seeds"] if s.get("decisions_per_stroke") and s.get("mode") == "servo"]
         if ss:
+            # the floor is the protocol's body's: a lever on another body (its own optimum) gets dashes
+            own = LEVERS[r["lever"]].env_id in (None, cfg.env_id) if r["lever"] in LEVERS else False
+            floor = [frequency_floor(cfg, s["gait_frequency"]) if own else None for s in ss]
             strokes.append(f"| {r['lever']} | {1e3 * ss[0]['control_dt']:g} | "
                            f"{', '.join(_fmt(s['gait_frequency']) for s in ss)} | "
-                           f"{', '.join(_fmt(s['decisions_per_stroke'], 1, 2) for s in ss)} |")
+                           f"{', '.join(_fmt(s['decisions_per_stroke'], 1, 2) for s in ss)} | "
+                           f"{', '.join(_fmt(f, 1, 2) for f in floor)} | "
+                           f"{', '.join(_fmt(s['mean_cost'] / (f * r['optimum_cost']) if f else None, 1, 2) for s, f in zip(ss, floor))} |")
     text += ("\nThe servo levers' stroke in decisions (the final evaluation's gait frequency omega; 2 pi / (omega x "
-             "decision period)); the K = 1 optimum's stroke, 25.0 rad/s, is 12.6 decisions of 20 ms:\n\n"
+             "decision period)); the K = 1 optimum's stroke, 25.0 rad/s, is 12.6 decisions of 20 ms. The frequency's "
+             "share is the least-cost one-harmonic gait at the agent's frequency over the K = 1 optimum (at -100 "
+             f"mm/s; `{_rel(cfg.frequency_floor)}`, `python experiments/cost_at_frequency.py`, interpolated "
+             "linearly; a dash outside its frequencies or on another body); the shape's share is the rest, the "
+             "agent's cost over that gait's:\n\n"
              + "\n".join(strokes) + "\n")
     levers = "\n".join(f"* **{r['lever']}**: {r['about']}" for r in rows)
     cfg.results.parent.mkdir(parents=True, exist_ok=True)

@@ -9,13 +9,15 @@ Nonlinear Jellyfish, power, -100 mm/s, the env's rules; IPOPT (swimenv.gait.ipop
 frequency bounded to one value (``omega_bounds=(w, w)``), by continuation from the free K = 1 optimum
 outward. Every point is a certified KKT point (the frequency bound an active row).
 
-    python experiments/cost_at_frequency.py        # writes experiments/results/cost_at_frequency.json
+    python experiments/cost_at_frequency.py                    # writes experiments/results/cost_at_frequency.json
+    python experiments/cost_at_frequency.py --omegas 80 90 100 # only these frequencies (the others are kept)
 
-Resumable (points in the JSON are kept). One core, ~30-70 s a point.
+Resumable (points in the JSON are kept, and a new frequency continues from its stored neighbour). One core, ~30-70 s a point.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import time
@@ -35,7 +37,7 @@ from swimenv.model.contact import TaskRules  # noqa: E402
 class Config:
     """:param omegas: the fixed frequencies, rad/s. :param speed: target v_x, m/s. :param out: the JSON."""
 
-    omegas: tuple[float, ...] = (15.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0)
+    omegas: tuple[float, ...] = (15.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0)
     speed: float = -0.1
     out: str = "experiments/results/cost_at_frequency.json"
 
@@ -46,8 +48,10 @@ def main(cfg: Config = Config()) -> None:
     free = solve_gait_ipopt(posture, "power", starts=("frequency-scaled",), rules=TaskRules())
     res["free"] = {"omega": free.omega, "cost": free.mean_cost, "kkt_residual": free.kkt_residual}
     pts = {round(p["omega"], 6): p for p in res.get("points", [])}
-    for side in (sorted(w for w in cfg.omegas if w >= free.omega), sorted((w for w in cfg.omegas if w < free.omega),
-                                                                          reverse=True)):
+    # the continuation path runs through the stored points too, so that a new frequency starts from its neighbour's
+    path = set(cfg.omegas) | {p["omega"] for p in pts.values()}
+    for side in (sorted(w for w in path if w >= free.omega), sorted((w for w in path if w < free.omega),
+                                                                    reverse=True)):
         ph, w_prev = free.gait.joint_phasors, free.omega
         for w in side:
             if round(w, 6) in pts:
@@ -74,5 +78,15 @@ def main(cfg: Config = Config()) -> None:
         json.dump(res, fh, indent=1)
 
 
+def parse_args(argv: list[str] | None = None) -> Config:
+    """The Config of the command line (``--omegas``); a bad frequency is one line and exit 2."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--omegas", type=float, nargs="+", help="the fixed frequencies, rad/s (default: Config's)")
+    args = ap.parse_args(argv)
+    if args.omegas and not all(0 < w < float("inf") for w in args.omegas):
+        ap.error(f"--omegas must be positive finite frequencies in rad/s, got {args.omegas}")
+    return Config(omegas=tuple(args.omegas)) if args.omegas else Config()
+
+
 if __name__ == "__main__":
-    main()
+    main(parse_args())

@@ -132,7 +132,11 @@ def test_the_stroke_in_decisions(scr, tmp_path):
     import json
     import math
 
-    cfg = scr.Config(runs=tmp_path, results=tmp_path / "out" / "r", figure=tmp_path / "out" / "f.png")
+    floor = tmp_path / "floor.json"
+    floor.write_text(json.dumps({"free": {"omega": 25.0}, "points": [{"omega": 60.0, "ratio": 1.5},
+                                                                     {"omega": 70.0, "ratio": 1.7}]}))
+    cfg = scr.Config(runs=tmp_path, results=tmp_path / "out" / "r", figure=tmp_path / "out" / "f.png",
+                     frequency_floor=floor)
     for lever, kw, f in (("a", {"action_mode": "servo", "control_dt": 0.02}, 2 * math.pi / 0.1),
                          ("h-osc", {"action_mode": "oscillator"}, 22.4)):
         d = tmp_path / lever / "seed0"
@@ -147,7 +151,25 @@ def test_the_stroke_in_decisions(scr, tmp_path):
     assert rows["h-osc"]["seeds"][0]["control_dt"] == 0.02  # the oscillator's default decision period
     text = scr.write_table(cfg, list(rows.values()))
     table = text.split("decisions per stroke per seed |")[1]
-    assert "| a | 20 | 62.8 | 5.00 |" in table and "| h-osc |" not in table  # servo levers only
+    # 62.83 rad/s: floor 1.5 + 0.2 x 0.283 = 1.557; the agent's 1 mW / (1.557 x 0.653 mW) = 0.98
+    assert "| a | 20 | 62.8 | 5.00 | 1.56 | 0.98 |" in table and "| h-osc |" not in table  # servo levers only
+
+
+def test_frequency_floor_interpolates_inside_the_computed_frequencies_only(scr, tmp_path):
+    """C*(omega) / C*: 1 at the free optimum, linear between the points, None outside them or without the file."""
+    import json
+
+    floor = tmp_path / "floor.json"
+    floor.write_text(json.dumps({"free": {"omega": 25.0}, "points": [{"omega": 30.0, "ratio": 1.02},
+                                                                     {"omega": 40.0, "ratio": 1.14}]}))
+    cfg = scr.Config(frequency_floor=floor)
+    assert scr.frequency_floor(cfg, 25.0) == pytest.approx(1.0)
+    assert scr.frequency_floor(cfg, 27.5) == pytest.approx(1.01)
+    assert scr.frequency_floor(cfg, 35.0) == pytest.approx(1.08)
+    assert scr.frequency_floor(cfg, 40.0) == pytest.approx(1.14)
+    assert scr.frequency_floor(cfg, 41.0) is None and scr.frequency_floor(cfg, 20.0) is None
+    assert scr.frequency_floor(cfg, None) is None and scr.frequency_floor(cfg, float("nan")) is None
+    assert scr.frequency_floor(scr.Config(frequency_floor=tmp_path / "missing.json"), 30.0) is None
 
 
 def test_training_ended_early_survives_without_the_monitor_logs(scr, tmp_path):
