@@ -360,13 +360,26 @@ LEVERS: dict[str, Lever] = {
                             "policy=swimenv.rl.stroke_policy:RandomStrokePolicy", "--hyper",
                             "policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.05, activation_fn=nn.Tanh, "
                             "net_arch=dict(pi=[64, 64], vf=[64, 64]))")),
-    # r-gait-stroke's random stroke (sd 0.05 of the range) swam ~0 mm/s for its first 40k strokes: CMA-ES climbs this
-    # interface from no stroke with sigma0 0.2, an exploration that reaches strokes which swim; PPO's at that sd
-    "r-gait-sd2": Lever("r-gait-stroke with log_std_init -1.6 (exploration sd 0.20 of the range, CMA-ES's sigma0)",
-                        ("--mode", "gait", "--hyper", "learning_rate=lin_3e-4", "--hyper",
-                         "policy=swimenv.rl.stroke_policy:RandomStrokePolicy", "--hyper",
-                         "policy_kwargs=dict(log_std_init=-1.6, stroke_init=0.05, activation_fn=nn.Tanh, "
-                         "net_arch=dict(pi=[64, 64], vf=[64, 64]))")),
+    # the Jellyfish's agents keep their first frequency (o-tau-sd3 seed 1: 51 rad/s at 200k, 57 at 1M; o-tau-sd3-3m
+    # seed 0: 102 -> 101 over 3M) where the Leech's come down (leech-o-tau-sd3-3m seed 1: 69 -> 24 rad/s): a slower
+    # stroke at the same speed needs a larger one, and the curled body's self-contact rule (none binds on the
+    # straight Leech) ends the noisy policy's larger strokes. A diagnostic, not a result: the same lever without
+    # the self-contact rule (the joint limit kept), evaluated on its own env (contact off)
+    "s-tau-sd3-free": Lever("o-tau-sd3 without the self-contact rule (contact_clearance=0; the joint limit kept): "
+                            "a diagnostic of whether the rule holds the frequency up",
+                            (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                             "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--env-kwarg",
+                             "contact_clearance=0", "--hyper", f"policy_kwargs=dict(log_std_init=-3.0, {_NET})")),
+    # s-tau-sd3-free stroked at 72-84 rad/s without the contact rule too: the rule does not hold the frequency up. The
+    # servo agents' strokes last 5-9 decisions at every decision period tried (a: 5-6 of 20 ms, e-dt30: 3-5 of 30 ms,
+    # o-tau-sd3: 6-9 of 12.5 ms), so the frequency follows the decision period: o-tau-sd3 with decisions every
+    # 25 ms (horizons translated; the optimum's own set points held 25 ms end by self-contact, so the agent must find
+    # another stroke), 500k decisions = the simulated time of 1M at 12.5 ms
+    "u-dt25-tau-sd3": Lever("o-tau-sd3 with decisions every 25 ms (gamma, gae_lambda, n_steps translated to a's "
+                            "seconds)",
+                            (*_translated(0.025), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                             "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
+                             f"policy_kwargs=dict(log_std_init=-3.0, {_NET})")),
     "p-stroke-tau": Lever("m-clock-stroke + speed_tau=0.25 (a random initial stroke at a 25 rad/s clock, and the "
                           "speed average inside the horizon)",
                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
@@ -682,7 +695,11 @@ TRAIN_ENDED_EARLY = "train_ended_early.json"  # committed beside the run: the mo
 def _training_ended_early(out: Path, last_share: float = 0.2) -> float | None:
     """Share of the training episodes in the last ``last_share`` of the run that ended before the
     episode's length, from the monitor logs, written to :data:`TRAIN_ENDED_EARLY` so that a clone without the
-    logs reports it too; from that file without them; None without either."""
+    logs reports it too; from that file without them; None without either, and None for a gait-interface run
+    (one step a stroke: its episodes' lengths in steps follow the frequencies it chose, so a full-length episode
+    has no one length to compare with)."""
+    if _interface(out)[0] == "gait":
+        return None
     files = sorted((out / "monitor").glob("*.monitor.csv")) if (out / "monitor").is_dir() else []
     lens: list[int] = []
     for f in files:
@@ -840,7 +857,9 @@ def write_table(cfg: Config, rows: list[dict]) -> str:
         if ss:
             # the floor is the protocol's body's: a lever on another body (its own optimum) gets dashes
             own = LEVERS[r["lever"]].env_id in (None, cfg.env_id) if r["lever"] in LEVERS else False
-            floor = [frequency_floor(cfg, s["gait_frequency"]) if own else None for s in ss]
+            # the floor is at the target speed: only for a run on target (within 5 %) do the shares compare like speeds
+            on = [abs(s["v_x"] - cfg.target_speed) <= 0.05 * abs(cfg.target_speed) for s in ss]
+            floor = [frequency_floor(cfg, s["gait_frequency"]) if own and o else None for s, o in zip(ss, on)]
             strokes.append(f"| {r['lever']} | {1e3 * ss[0]['control_dt']:g} | "
                            f"{', '.join(_fmt(s['gait_frequency']) for s in ss)} | "
                            f"{', '.join(_fmt(s['decisions_per_stroke'], 1, 2) for s in ss)} | "
@@ -850,8 +869,8 @@ def write_table(cfg: Config, rows: list[dict]) -> str:
              "decision period)); the K = 1 optimum's stroke, 25.0 rad/s, is 12.6 decisions of 20 ms. The frequency's "
              "share is the least-cost one-harmonic gait at the agent's frequency over the K = 1 optimum (at -100 "
              f"mm/s; `{_rel(cfg.frequency_floor)}`, `python experiments/cost_at_frequency.py`, interpolated "
-             "linearly; a dash outside its frequencies or on another body); the shape's share is the rest, the "
-             "agent's cost over that gait's:\n\n"
+             "linearly; a dash outside its frequencies, on another body, or for a run more than 5 % off the target "
+             "speed); the shape's share is the rest, the agent's cost over that gait's:\n\n"
              + "\n".join(strokes) + "\n")
     levers = "\n".join(f"* **{r['lever']}**: {r['about']}" for r in rows)
     cfg.results.parent.mkdir(parents=True, exist_ok=True)

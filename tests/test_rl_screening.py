@@ -143,7 +143,7 @@ def test_the_stroke_in_decisions(scr, tmp_path):
         d.mkdir(parents=True)
         (d / "run.json").write_text(json.dumps({"env_kwargs": kw, "mode": kw["action_mode"]}))
         (d / "result.json").write_text(json.dumps({"num_timesteps": 1000, "total_seconds": 10.0}))
-        (d / "evaluation.json").write_text(json.dumps({"v_x": -0.05, "mean_cost": 1e-3, "terminated_rate": 0.0,
+        (d / "evaluation.json").write_text(json.dumps({"v_x": -0.098, "mean_cost": 1e-3, "terminated_rate": 0.0,
                                                        "success_rate": 1.0, "gait_frequency": f}))
         (d / "eval.csv").write_text("timesteps,wall_seconds,mean_reward,std_reward,mean_cost,v_x\n")
     rows = {r["lever"]: r for r in scr.collect(cfg)}
@@ -153,6 +153,11 @@ def test_the_stroke_in_decisions(scr, tmp_path):
     table = text.split("decisions per stroke per seed |")[1]
     # 62.83 rad/s: floor 1.5 + 0.2 x 0.283 = 1.557; the agent's 1 mW / (1.557 x 0.653 mW) = 0.98
     assert "| a | 20 | 62.8 | 5.00 | 1.56 | 0.98 |" in table and "| h-osc |" not in table  # servo levers only
+    # off the target speed (> 5 %) the shares would compare unlike speeds: dashes
+    ev = d.parent.parent / "a" / "seed0" / "evaluation.json"
+    ev.write_text(json.dumps({**json.loads(ev.read_text()), "v_x": -0.09}))
+    table = scr.write_table(cfg, scr.collect(cfg)).split("decisions per stroke per seed |")[1]
+    assert "| a | 20 | 62.8 | 5.00 | – | – |" in table
 
 
 def test_frequency_floor_interpolates_inside_the_computed_frequencies_only(scr, tmp_path):
@@ -186,4 +191,16 @@ def test_training_ended_early_survives_without_the_monitor_logs(scr, tmp_path):
     shutil.rmtree(run / "monitor")
     assert scr._training_ended_early(run) == pytest.approx(0.4)
     (run / scr.TRAIN_ENDED_EARLY).unlink()
+    assert scr._training_ended_early(run) is None
+
+
+def test_training_ended_early_is_unknown_on_the_gait_interface(scr, tmp_path):
+    """One step a stroke: a gait run's episode lengths in steps follow its frequencies, so the share is None."""
+    import json
+
+    run = tmp_path / "seed0"
+    (run / "monitor").mkdir(parents=True)
+    (run / "run.json").write_text(json.dumps({"env_kwargs": {"action_mode": "gait"}, "mode": "gait"}))
+    (run / "monitor" / "0.monitor.csv").write_text('#{"t_start": 0}\nr,l,t\n' + "".join(f"-1.0,{n},0.1\n"
+                                                                                      for n in [24, 23, 25, 24, 22]))
     assert scr._training_ended_early(run) is None
