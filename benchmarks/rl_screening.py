@@ -338,9 +338,6 @@ LEVERS: dict[str, Lever] = {
                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
                            "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
                            f"policy_kwargs=dict(log_std_init=-3.0, {_NET})")),
-    # m-clock-stroke stroked at its clock's 25 rad/s but did not grow the stroke (4.5 mm/s at 1M) with v0's 0.95 s
-    # speed average, past the 0.5 s horizon; speed_tau=0.25 made the other servo levers swim: the two together ask
-    # whether the random clock stroke then climbs toward the least-cost stroke at the clock's frequency
     # saddle_probe: around the K = 1 optimum, set-point noise of sd 0.01 of the range ends 54 % of the episodes (the
     # optimum lies on the clearance rule), so a stochastic policy keeps a margin that grows with its noise; on the
     # Leech sd 0.050 (o-tau-sd3) stroked slower and cheaper than 0.135. The next step down: sd 0.018
@@ -372,14 +369,17 @@ LEVERS: dict[str, Lever] = {
                              "contact_clearance=0", "--hyper", f"policy_kwargs=dict(log_std_init=-3.0, {_NET})")),
     # s-tau-sd3-free stroked at 72-84 rad/s without the contact rule too: the rule does not hold the frequency up. The
     # servo agents' strokes last 5-9 decisions at every decision period tried (a: 5-6 of 20 ms, e-dt30: 3-5 of 30 ms,
-    # o-tau-sd3: 6-9 of 12.5 ms), so the frequency follows the decision period: o-tau-sd3 with decisions every
-    # 25 ms (horizons translated; the optimum's own set points held 25 ms end by self-contact, so the agent must find
+    # o-tau-sd3: 6-9 of 12.5 ms): if the frequency follows the decision period, a longer one lowers it. o-tau-sd3 with
+    # decisions every 25 ms (horizons translated; the optimum's own set points held 25 ms end by self-contact, so the agent must find
     # another stroke), 500k decisions = the simulated time of 1M at 12.5 ms
     "u-dt25-tau-sd3": Lever("o-tau-sd3 with decisions every 25 ms (gamma, gae_lambda, n_steps translated to a's "
                             "seconds)",
                             (*_translated(0.025), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
                              "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--hyper",
                              f"policy_kwargs=dict(log_std_init=-3.0, {_NET})")),
+    # m-clock-stroke stroked at its clock's 25 rad/s but did not grow the stroke (4.5 mm/s at 1M) with v0's 0.95 s
+    # speed average, past the 0.5 s horizon; speed_tau=0.25 made the other servo levers swim: the two together ask
+    # whether the random clock stroke then climbs toward the least-cost stroke at the clock's frequency
     "p-stroke-tau": Lever("m-clock-stroke + speed_tau=0.25 (a random initial stroke at a 25 rad/s clock, and the "
                           "speed average inside the horizon)",
                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
@@ -860,11 +860,12 @@ def write_table(cfg: Config, rows: list[dict]) -> str:
             # the floor is at the target speed: only for a run on target (within 5 %) do the shares compare like speeds
             on = [abs(s["v_x"] - cfg.target_speed) <= 0.05 * abs(cfg.target_speed) for s in ss]
             floor = [frequency_floor(cfg, s["gait_frequency"]) if own and o else None for s, o in zip(ss, on)]
+            shape = [_fmt(s["mean_cost"] / (f * r["optimum_cost"]) if f else None, 1, 2) for s, f in zip(ss, floor)]
             strokes.append(f"| {r['lever']} | {1e3 * ss[0]['control_dt']:g} | "
                            f"{', '.join(_fmt(s['gait_frequency']) for s in ss)} | "
                            f"{', '.join(_fmt(s['decisions_per_stroke'], 1, 2) for s in ss)} | "
                            f"{', '.join(_fmt(f, 1, 2) for f in floor)} | "
-                           f"{', '.join(_fmt(s['mean_cost'] / (f * r['optimum_cost']) if f else None, 1, 2) for s, f in zip(ss, floor))} |")
+                           f"{', '.join(shape)} |")
     text += ("\nThe servo levers' stroke in decisions (the final evaluation's gait frequency omega; 2 pi / (omega x "
              "decision period)); the K = 1 optimum's stroke, 25.0 rad/s, is 12.6 decisions of 20 ms. The frequency's "
              "share is the least-cost one-harmonic gait at the agent's frequency over the K = 1 optimum (at -100 "

@@ -10,7 +10,7 @@ frequency bounded to one value (``omega_bounds=(w, w)``), by continuation from t
 outward. Every point is a certified KKT point (the frequency bound an active row).
 
     python experiments/cost_at_frequency.py                    # writes experiments/results/cost_at_frequency.json
-    python experiments/cost_at_frequency.py --omegas 80 90 100 # only these frequencies (the others are kept)
+    python experiments/cost_at_frequency.py --omegas 95 100   # only these frequencies (the others are kept)
 
 Resumable (points in the JSON are kept, and a new frequency continues from its stored neighbour). One core, ~30-70 s a point.
 """
@@ -37,7 +37,8 @@ from swimenv.model.contact import TaskRules  # noqa: E402
 class Config:
     """:param omegas: the fixed frequencies, rad/s. :param speed: target v_x, m/s. :param out: the JSON."""
 
-    omegas: tuple[float, ...] = (15.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0)
+    # the frequencies of the committed JSON (100 rad/s did not return within 500 s on a loaded machine)
+    omegas: tuple[float, ...] = (20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 75.0, 80.0, 85.0, 90.0)
     speed: float = -0.1
     out: str = "experiments/results/cost_at_frequency.json"
 
