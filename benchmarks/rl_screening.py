@@ -62,7 +62,11 @@ class Config:
     :param optimum_cost: the K = 1 optimum's mean power, W (``expert-optimal``).
     :param target_speed: the target v_x, m/s.
     :param results: the table's stem (``.json`` and ``.md`` are written).
-    :param figure: the learning-curve figure.
+    :param figure: the learning-curve figure of every lever.
+    :param best_figure: the learning curves of the levers in ``highlight`` only, one body a row, with the K = 1
+        optimum and the best-known certified optimum (``convergence``) as lines.
+    :param highlight: the levers of ``best_figure``.
+    :param convergence: the optima over K (``python experiments/convergence_in_k.py``).
     :param frequency_floor: the least-cost one-harmonic gait at fixed frequencies on the protocol's body
         (``python experiments/cost_at_frequency.py``), which splits an agent's cost into its frequency's and
         its shape's share (:func:`frequency_floor`).
@@ -82,6 +86,10 @@ class Config:
     target_speed: float = -0.1
     results: Path = REPO / "experiments" / "results" / "rl_screening"
     figure: Path = REPO / "docs" / "figures" / "rl_screening_curves.png"
+    best_figure: Path = REPO / "docs" / "figures" / "rl_learning_curves.png"
+    highlight: tuple[str, ...] = ("l-dt12-tau", "o-tau-sd3", "p-stroke-tau", "v-open-20", "w-open-gsde-20",
+                                  "t-hold-open", "leech-o-tau-sd3-3m", "leech-v-open-20")
+    convergence: Path = REPO / "experiments" / "results" / "convergence_in_k.json"
     frequency_floor: Path = REPO / "experiments" / "results" / "cost_at_frequency.json"
 
 
@@ -386,6 +394,61 @@ LEVERS: dict[str, Lever] = {
                            "episode_seconds=6", "--env-kwarg", "phase_clock=25", "--env-kwarg", "speed_tau=0.25",
                            "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
                            f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, {_NET})")),
+    # session 14. p-stroke-tau's clock fixed the frequency but its shape cost 1.8-4.0x short of the target: its
+    # feedback net adds its own oscillation to the clock's. With feedback=False the mean is a constant plus the
+    # clock path alone, an open-loop one-harmonic gait: v ~ B^H Q(omega) B and the power ~ B^H P(omega) B, so
+    # PPO's gradient in B climbs the paper's Rayleigh quotient at the clock's frequency. 20 rad/s is a round
+    # number below the optimum's 25.0, chosen so no optimum is in the loop; the least-cost one-harmonic gait
+    # at 20 rad/s costs 1.016x the optimum (experiments/results/cost_at_frequency.json)
+    "v-open-20": Lever("p-stroke-tau open loop (ClockStrokePolicy feedback=False: the mean is a constant plus a "
+                       "linear map of the clock, a one-harmonic gait) with a 20 rad/s clock",
+                       (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                        "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
+                        "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+                        f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, feedback=False, {_NET})")),
+    "leech-v-open-20": Lever("v-open-20 on the nonlinear Leech (its K = 1 optimum strokes at 15.9 rad/s)",
+                             (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                              "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
+                              "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+                              f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, feedback=False, {_NET})"),
+                             env_id="swimenv/Leech-v0", optimum_cost=LEECH_OPTIMUM_COST),
+    # v-open-20's noise is white per decision: a set point's perturbation moves the mean speed by one decision's
+    # share of a stroke. gSDE on the clock (ClockStrokePolicy with use_sde) draws the noise as a random stroke,
+    # [sin, cos] Theta, held for a rollout (sde_sample_freq -1: 102 decisions = 1.28 s, 4 strokes at 20 rad/s),
+    # one draw a body: a perturbation in the space of strokes, whose return differs by whole strokes. sd 0.05
+    # (log_std_init -3): a perturbation of about 2 x 0.05 = 0.1 of the range, a third of the initial stroke
+    "w-open-gsde-20": Lever("v-open-20 with gSDE on the clock (the noise a random one-harmonic stroke, drawn once a "
+                            "rollout of 1.28 s, sd 0.05)",
+                            (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                             "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
+                             "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--noise", "gsde",
+                             "--hyper", "sde_sample_freq=-1", "--hyper",
+                             f"policy_kwargs=dict(log_std_init=-3.0, stroke_init=0.15, feedback=False, {_NET})")),
+    # item 3: o-tau-sd3 is the best from-scratch setting on both bodies (on target in 2 of 3 seeds each), on -v0 with
+    # speed_tau 0.25. Before it becomes the -v1 servo entries of baselines/ppo.yml: the same on -v1 (the exact
+    # speed penalty at w = 3 mu, 6 s episodes, its 2 s warm-up), with v1's 1 s speed average replaced by 0.25 s
+    "x-v1-tau-sd3": Lever("o-tau-sd3 on swimenv/Jellyfish-v1 (the exact speed penalty, its warm-up; speed_tau 0.25 "
+                          "instead of v1's 1 s)",
+                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                           "speed_tau=0.25", "--hyper", f"policy_kwargs=dict(log_std_init=-3.0, {_NET})"),
+                          env_id="swimenv/Jellyfish-v1"),
+    # torque mode (item 4): t-hold's hold PD kept the body alive but its agent did not stroke. Two obstacles:
+    # (1) with the correction bounded by the torque limit (scale 1) the hold PD blocks the optimal gait at the
+    # end joints, which need 1.78x the limit on top of the hold (kp x servo_range / 2 over torque_limits; the
+    # middle joints 0.12-0.57x): scale 2 lifts that; (2) a stroke through 1 ms decisions: the open-loop clock
+    # path makes the stroke a shared 34-parameter map, so each decision's noise informs the same weights. The
+    # expert's action is left out of the observation (the clock must end it); noise sd 0.03 of the range
+    # (x2 = 0.06 of the limit), an initial stroke of about 4 x 0.05 = 0.2 of the limit a joint
+    "t-hold-open": Lever("torque mode on the posture-holding PD (t-hold) with the correction up to twice the limit "
+                         "(scale 2), an open-loop clock stroke (ClockStrokePolicy feedback=False, stroke_init 0.05, "
+                         "phase_clock=20), log_std_init -3.5",
+                         ("--mode", "residual", "--hyper",
+                          'vec_env_wrapper=[{"swimenv.rl.residual.ResidualVecEnv": {"scale": 2.0, "expert": "hold", '
+                          '"include_expert_action": false}}]',
+                          "--hyper", "learning_rate=lin_3e-4", "--env-kwarg", "episode_seconds=6", "--env-kwarg",
+                          "speed_tau=0.25", "--env-kwarg", "phase_clock=20",
+                          "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+                          f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.05, feedback=False, {_NET})")),
 }
 
 
@@ -919,6 +982,72 @@ def draw_figure(cfg: Config, rows: list[dict]) -> None:
     plt.close(fig)
 
 
+def best_known(cfg: Config, body: str) -> tuple[float, int] | None:
+    """The least-cost certified power optimum of ``body`` over K (KKT <= 1e-6, admissible on 400 instants a
+    period; imported rows included) in ``cfg.convergence``, as (mean cost W, K), or None."""
+    try:
+        cell = json.loads(cfg.convergence.read_text())["cells"][f"{body}/power"]
+    except (OSError, KeyError, ValueError):
+        return None
+    rows = [r for r in cell.get("rows", []) if r.get("kkt_residual") is not None and r["kkt_residual"] <= 1e-6
+            and r.get("admissible_400")]
+    if not rows:
+        return None
+    r = min(rows, key=lambda r: r["cost"])
+    return float(r["cost"]), int(r["K"])
+
+
+def draw_best_figure(cfg: Config, rows: list[dict]) -> None:
+    """The highlighted levers' learning curves (the training's evaluations): speed and cost / the body's K = 1
+    optimum against steps, the Jellyfish's levers on the first row and the Leech's on the second, the final
+    evaluation as a star, the target, the K = 1 optimum and the best-known optimum as lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    cmap = plt.get_cmap("tab10")
+    chosen = [r for r in rows if r["lever"] in cfg.highlight]
+    for row, (body, ids) in enumerate((("Jellyfish", (None, cfg.env_id)), ("Leech", ("swimenv/Leech-v0",)))):
+        ax_v, ax_c = axes[row]
+        mine = [r for r in chosen if (LEVERS[r["lever"]].env_id if r["lever"] in LEVERS else None) in ids]
+        for i, r in enumerate(mine):
+            for s in r["seeds"]:
+                curve = _read_csv(run_dir(cfg, r["lever"], s["seed"]) / "eval.csv")
+                if not curve:
+                    continue
+                x = [c["timesteps"] / 1e6 for c in curve]
+                kw = dict(color=cmap(i % 10), lw=1.6 if s["seed"] == r["seeds"][0]["seed"] else 0.8,
+                          alpha=1.0 if s["seed"] == r["seeds"][0]["seed"] else 0.6,
+                          label=f"{r['lever']} ({len(r['seeds'])} seed{'s' if len(r['seeds']) > 1 else ''})"
+                          if s["seed"] == r["seeds"][0]["seed"] else None)
+                ax_v.plot(x, [1e3 * c["v_x"] for c in curve], **kw)
+                ax_c.plot(x, [c["mean_cost"] / r["optimum_cost"] for c in curve], **kw)
+                if s["v_x"] is not None and s["mean_cost"] is not None:
+                    ax_v.plot(s["steps"] / 1e6, 1e3 * s["v_x"], marker="*", ms=10, color=kw["color"], ls="none")
+                    ax_c.plot(s["steps"] / 1e6, s["mean_cost"] / r["optimum_cost"], marker="*", ms=10,
+                              color=kw["color"], ls="none")
+        ax_v.axhline(1e3 * cfg.target_speed, color="k", ls="--", lw=1, label="target -100 mm/s")
+        ax_c.axhline(1.0, color="k", ls="--", lw=1, label="K = 1 optimum")
+        k1 = best_known(cfg, body)
+        k1_cost = next((r["optimum_cost"] for r in mine), None)
+        if k1 is not None and k1_cost and k1[1] > 1:
+            ax_c.axhline(k1[0] / k1_cost, color="k", ls=":", lw=1.2,
+                         label=f"best-known optimum (K = {k1[1]}, {k1[0] / k1_cost:.2f}x)")
+        ax_v.set(xlabel="env steps (M)", ylabel="v_x (mm/s)", title=f"{body}: speed (training evaluations)")
+        ax_c.set(xlabel="env steps (M)", ylabel="mean power / K = 1 optimum", title=f"{body}: cost", yscale="log",
+                 ylim=(0.1, 20))
+        ax_v.legend(fontsize=7, loc="upper right", framealpha=0.7)
+        ax_c.legend(fontsize=7, loc="upper right", framealpha=0.7)
+    fig.suptitle("RL from scratch, nonlinear power (benchmarks/rl_screening.py): thick = first seed, thin = the "
+                 "others; * = final evaluation (8 x 6 s episodes)")
+    fig.tight_layout()
+    cfg.best_figure.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(cfg.best_figure, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--lever", choices=list(LEVERS), help="train and evaluate one lever")
@@ -944,6 +1073,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = collect(cfg)
         print(write_table(cfg, rows))
         draw_figure(cfg, rows)
+        draw_best_figure(cfg, rows)
         return 0
     if a.lever is None:
         print("rl_screening: give --lever NAME, --report or --list", file=sys.stderr)

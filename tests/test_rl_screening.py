@@ -177,6 +177,44 @@ def test_frequency_floor_interpolates_inside_the_computed_frequencies_only(scr, 
     assert scr.frequency_floor(scr.Config(frequency_floor=tmp_path / "missing.json"), 30.0) is None
 
 
+def test_best_known_takes_the_least_certified_admissible_row(scr, tmp_path):
+    """The best-known optimum over K: the least cost among rows with KKT <= 1e-6 that are admissible on 400
+    instants (imported rows too); None for a missing cell or file."""
+    import json
+
+    rows = [{"K": 1, "cost": 6.5e-4, "kkt_residual": 1e-9, "admissible_400": True},
+            {"K": 3, "cost": 4.6e-4, "kkt_residual": 8e-7, "admissible_400": True, "imported": True},
+            {"K": 4, "cost": 4.0e-4, "kkt_residual": 3e-2, "admissible_400": True},  # not converged
+            {"K": 5, "cost": 3.9e-4, "kkt_residual": 1e-8, "admissible_400": False}]  # breaks the rules
+    conv = tmp_path / "conv.json"
+    conv.write_text(json.dumps({"cells": {"Jellyfish/power": {"rows": rows}}}))
+    cfg = scr.Config(convergence=conv)
+    assert scr.best_known(cfg, "Jellyfish") == (4.6e-4, 3)
+    assert scr.best_known(cfg, "Leech") is None
+    assert scr.best_known(scr.Config(convergence=tmp_path / "missing.json"), "Jellyfish") is None
+
+
+def test_best_figure_draws_the_highlighted_levers(scr, tmp_path):
+    """draw_best_figure writes its PNG from the runs' eval.csv, the highlighted levers only."""
+    import json
+
+    runs = tmp_path / "runs"
+    for lever in ("o-tau-sd3", "leech-o-tau-sd3-3m"):
+        d = runs / lever / "seed0"
+        d.mkdir(parents=True)
+        (d / "eval.csv").write_text("timesteps,v_x,mean_cost\n20000,-0.01,1e-4\n40000,-0.05,4e-4\n")
+    conv = tmp_path / "conv.json"
+    conv.write_text(json.dumps({"cells": {"Jellyfish/power": {"rows": [
+        {"K": 3, "cost": 4.6e-4, "kkt_residual": 1e-7, "admissible_400": True}]}}}))
+    cfg = scr.Config(runs=runs, best_figure=tmp_path / "best.png", convergence=conv)
+    rows = [{"lever": "o-tau-sd3", "optimum_cost": 6.53e-4,
+             "seeds": [{"seed": 0, "v_x": -0.1, "mean_cost": 1.6e-3, "steps": 40000}]},
+            {"lever": "leech-o-tau-sd3-3m", "optimum_cost": 1.447e-4,
+             "seeds": [{"seed": 0, "v_x": None, "mean_cost": None, "steps": 40000}]}]
+    scr.draw_best_figure(cfg, rows)
+    assert (tmp_path / "best.png").stat().st_size > 10_000
+
+
 def test_training_ended_early_survives_without_the_monitor_logs(scr, tmp_path):
     """The share is computed from the monitor logs (git-ignored) and kept in ``train_ended_early.json`` (committed),
     which a clone without the logs reads: here 2 of the last 5 episodes (the last 20 % of 25) are short."""

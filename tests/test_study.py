@@ -49,7 +49,7 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     extra = study.stage2_extra(cfg)
     assert {(c.env_id, c.cost, c.agent) for c in extra} == {
         (env, cost, a) for env, cost in ((study.JELLY, "bending_rate"), (study.JELLY, "torque_rate"), (study.LEECH, "power"))
-        for a in ("gait-cmaes", "servo-20ms")}
+        for a in ("gait-cmaes", "servo-20ms", "servo-12ms")}
     assert all(study.seeds_of(cfg, c) == (0,) for c in extra)
     assert all(study.budget(cfg, c) == (cfg.cmaes_generations if c.agent == "gait-cmaes" else cfg.stage2_timesteps)
                for c in extra)
@@ -57,6 +57,10 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
     assert leech.dir(tmp_path, 0) == tmp_path / "gait-cmaes" / "Leech-v0" / "power" / "nonlinear" / "seed0"
     sj = study.train_job(cfg, next(c for c in extra if c.env_id == study.LEECH and c.agent == "servo-20ms"), 0)
     assert sj["env_kwargs"] == {"control_dt": 0.02} and sj["hyper"] == {"gamma": 0.96, "gae_lambda": 0.8, "n_steps": 64}
+    sj = study.train_job(cfg, next(c for c in extra if c.env_id == study.LEECH and c.agent == "servo-12ms"), 0)
+    assert sj["env_kwargs"] == {"control_dt": 0.0125, "speed_tau": 0.25, "episode_seconds": 6.0}
+    assert sj["hyper"]["n_steps"] == 102 and sj["hyper"]["learning_rate"] == "lin_3e-4"
+    assert "log_std_init=-3.0" in sj["hyper"]["policy_kwargs"]
 
 
 def _write(path: Path, data: dict) -> None:

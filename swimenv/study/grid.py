@@ -116,9 +116,19 @@ SPECS = {s.name: s for s in (
     # gamma 0.96 (0.5 s), gae_lambda 0.8, 16 x 64 decisions a rollout
     AgentSpec("servo-20ms", "ppo-servo (20 ms)", "servo", budget="servo_timesteps", dynamics=("nonlinear",),
               env=(("control_dt", 0.02),), hyper=(("gamma", 0.96), ("gae_lambda", 0.8), ("n_steps", 64))),
+    # issue 20 item 3: the screening's best from-scratch setting on both bodies (lever o-tau-sd3; on target in 2 of
+    # 3 seeds on the Jellyfish at 1M steps and on the Leech at 3M): set points every 12.5 ms (the longest period
+    # that carries the optimum), the horizons of servo-20ms in seconds (gamma 0.975, gae_lambda 0.877, 16 x 102
+    # decisions), a 0.25 s speed average (inside the horizon), 6 s episodes, set-point noise sd 0.05 of the range,
+    # the learning rate decaying linearly to 0 over the budget
+    AgentSpec("servo-12ms", "ppo-servo (12.5 ms)", "servo", budget="servo_timesteps", dynamics=("nonlinear",),
+              env=(("control_dt", 0.0125), ("speed_tau", 0.25), ("episode_seconds", 6.0)),
+              hyper=(("gamma", 0.975), ("gae_lambda", 0.877), ("n_steps", 102), ("learning_rate", "lin_3e-4"),
+                     ("policy_kwargs", "dict(log_std_init=-3.0, activation_fn=nn.Tanh, "
+                                       "net_arch=dict(pi=[128, 128], vf=[128, 128]))"))),
 )}
 NEW_AGENTS = ("gait", "gait-paper", "gait-cmaes", "gait-cmaes-refined", "gait-cmaes-paper", "torque-td3-pink",
-              "torque-bc", "servo-20ms")
+              "torque-bc", "servo-20ms", "servo-12ms")
 LABEL_TO_AGENT = {s.label: s.name for s in SPECS.values()}
 FAMILIES = ("rl", "search", "expert-helped")
 assert all(s.family in FAMILIES for s in SPECS.values())
@@ -171,9 +181,9 @@ class Config:
     """env steps per training of the off-policy torque agent"""
     bc_timesteps: int = 300_000
     """env steps of PPO fine-tuning after behaviour cloning"""
-    stage2_agents: tuple[str, ...] = ("gait-cmaes", "servo-20ms")
+    stage2_agents: tuple[str, ...] = ("gait-cmaes", "servo-20ms", "servo-12ms")
     """agents also run on the bending_rate / torque_rate / Leech cells (beside the best PPO agent): the
-    search from scratch, and the screening's best RL setting (issue 20: the same agent on the Leech)"""
+    search from scratch, and the screening's best RL settings (issue 20: the same agent on the Leech)"""
     stage2_seeds: tuple[int, ...] = (0,)
     """their seeds there"""
     demos_episodes: int = 32

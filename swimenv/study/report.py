@@ -263,7 +263,7 @@ def plot(cfg: Config, cells: list[Cell], rows: list[dict]) -> None:
     groups = expert_groups(cells)
     colors = {"torque": "C0", "servo": "C1", "residual": "C2", "expert": "k", "expert-matched": "0.5", "expert-optimal": "C3", "expert-optimal-K": "C7",
               "gait": "C4", "gait-paper": "C9", "gait-cmaes": "C5", "gait-cmaes-paper": "teal", "gait-cmaes-refined": "navy", "torque-td3-pink": "C6", "torque-bc": "C8",
-              "servo-20ms": "tab:olive"}
+              "servo-20ms": "tab:olive", "servo-12ms": "tab:cyan"}
     # learning curves: eval v_x, mean cost (display units) and episode reward vs env steps
     unit = {"power": (1e3, "mW"), "bending_rate": (1.0, "rad²/s²"), "torque_rate": (1e12, "(µN·m)²/s²")}
     fig, axes = plt.subplots(3, len(groups), figsize=(4.2 * len(groups), 9), squeeze=False)
