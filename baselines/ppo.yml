@@ -107,9 +107,11 @@ swimenv/Leech-v0:gait:
   <<: *gait
 
 # The -v1 envs (the exact speed penalty, 6 s episodes; docs/reward.md).
-# The recommended RL interface of the -v1 envs (issue 20 item 3): servo set points every 20 ms, the
-# screening's best from-scratch setting (benchmarks/rl_screening.py, lever a: -103.5 / -11.0 / -93.3 mm/s
-# at 300k steps, 2.9-3.1x the K = 1 optimum's power; baselines/README.md). gamma 0.96 = a 0.5 s horizon (two
+# The recommended RL interface is now baselines/ppo-servo-12ms.yml (12.5 ms set points on -v0 with
+# speed_tau 0.25: on target in 2 of 3 seeds on both bodies); on -v1 that setting swam the wrong way (lever
+# x-v1-tau-sd3, +28.2 mm/s, one seed), so no -v1 entry carries it. The -v1 servo entries below stay as they
+# were: servo set points every 20 ms, the screening's first best setting (benchmarks/rl_screening.py, lever a:
+# -103.5 / -11.0 / -93.3 mm/s at 300k steps, 2.9-3.1x the K = 1 optimum's power). gamma 0.96 = a 0.5 s horizon (two
 # strokes of the optimum), gae_lambda 0.8 (an advantage horizon of 4.3 decisions = 86 ms), 16 x 64
 # decisions = 1.28 s per body a rollout. The study's agent "servo-20ms" (swimenv/study/grid.py) is the
 # same setting on the -v0 envs.

@@ -86,7 +86,7 @@ class Config:
     target_speed: float = -0.1
     results: Path = REPO / "experiments" / "results" / "rl_screening"
     figure: Path = REPO / "docs" / "figures" / "rl_screening_curves.png"
-    best_figure: Path = REPO / "docs" / "figures" / "rl_learning_curves.png"
+    best_figure: Path = REPO / "docs" / "figures" / "rl_screening_best.png"
     highlight: tuple[str, ...] = ("l-dt12-tau", "o-tau-sd3", "p-stroke-tau", "v-open-20", "w-open-gsde-20",
                                   "t-hold-open", "leech-o-tau-sd3-3m", "leech-v-open-20")
     convergence: Path = REPO / "experiments" / "results" / "convergence_in_k.json"
@@ -406,6 +406,12 @@ LEVERS: dict[str, Lever] = {
                         "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
                         "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
                         f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, feedback=False, {_NET})")),
+    # v-open-20 seed 0's curve was still rising at 1M (-50.4 mm/s at 840k, -59.4 at 1M) when the learning rate reached 0
+    "v-open-20-3m": Lever("v-open-20 with a 3M budget (from scratch, --timesteps 3000000)",
+                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                           "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
+                           "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+                           f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, feedback=False, {_NET})")),
     "leech-v-open-20": Lever("v-open-20 on the nonlinear Leech (its K = 1 optimum strokes at 15.9 rad/s)",
                              (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
                               "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",

@@ -109,3 +109,19 @@ def test_bilinear_optimal_rows_carry_the_amplitude_bound(study, tmp_path):
     p.write_text(json.dumps({**old, "env_kwargs": {**old["env_kwargs"], "amplitude_bound": "paper"}}))
     assert study.expert_current(p, "bilinear", "expert-optimal")
     assert study.expert_current(p, "nonlinear", "expert-optimal")  # no extra kwargs asked there
+
+
+def test_the_servo_12ms_agent_is_the_adopted_entry(study):
+    """The study's servo-12ms agent (ppo.yml's servo entry + its overrides) trains with the hyperparameters and
+    env kwargs of baselines/ppo-servo-12ms.yml's servo entries (issue 20 item 3: one setting, two places)."""
+    from swimenv.rl.config import load_hyperparams
+    from swimenv.rl.train import resolve_hyperparams
+
+    spec = study.SPECS["servo-12ms"]
+    for env_id in (study.JELLY, study.LEECH):
+        mine = resolve_hyperparams(env_id, "servo", overrides=dict(spec.hyper), timesteps=1000)
+        adopted = load_hyperparams(env_id, "servo", path=Path(__file__).resolve().parents[1] / "baselines" / "ppo-servo-12ms.yml")
+        assert {**mine.env_kwargs, **dict(spec.env)} == adopted.env_kwargs
+        assert mine.policy_kwargs == adopted.policy_kwargs and mine.n_envs == adopted.n_envs
+        assert mine.normalize_kwargs == adopted.normalize_kwargs
+        assert mine.algo_kwargs == adopted.algo_kwargs

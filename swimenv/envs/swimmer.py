@@ -171,9 +171,13 @@ class SwimmerEnv(CoreProperties, gym.Env[np.ndarray, np.ndarray]):
       = 3e-5 N m/rad, kd = ``servo_kd`` = 9e-8 N m s/rad. ``servo_range`` is ``servo_margin`` (2)
       times the peak set-point offset an expert needs to produce the optimal gait,
       |phi* - phi_eta + (u_ff + kd phi*_dot)/kp| (``env.unwrapped.servo_range``, rad).
-      **The recommended interface for RL from scratch**: servo set points every 20 ms
-      (``control_dt=0.02``), the screening's best setting (``benchmarks/rl_screening.py``, lever ``a``;
-      baselines/README.md) and the ``-v1`` servo entries of ``baselines/ppo.yml``.
+      **The recommended interface for RL from scratch** (issue 20 item 3): servo set points every 12.5 ms
+      (``control_dt=0.0125``, the longest period that still carries the optimum) on ``-v0`` with a 0.25 s
+      speed average (``speed_tau=0.25``) and 6 s episodes (``episode_seconds=6``), PPO with set-point noise
+      sd 0.05 of the range: ``baselines/ppo-servo-12ms.yml``, the study's ``servo-12ms`` agent, the
+      screening's lever ``o-tau-sd3`` (``benchmarks/rl_screening.py``; baselines/README.md). It swims on
+      target in 2 of 3 seeds on both bodies, at 2.5-4.6x the K = 1 optimum's power on the Jellyfish and
+      1.2-1.5x on the Leech (3M steps); on ``-v1`` the same setting did not learn (one seed).
 
     * ``action_mode="gait"``: one decision per gait period (:mod:`swimenv.envs.gait_mode`).
       ``Box(-1, 1, (2 K l + 1,))``, K = ``gait_harmonics``: the next period's joint phasors

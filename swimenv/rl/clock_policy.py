@@ -19,8 +19,9 @@ With ``feedback=False`` the action mean is the clock path alone plus a trainable
 
     mean(obs) = b + B [s_1, s_2]^T,      b in R^l,
 
-an open-loop one-harmonic gait at the clock's frequency (the paper's class; its optimum at that frequency is
-the leading eigenvector of Q(omega), and PPO's gradient in B ~ Q B climbs toward it). The action layer's weight is
+an open-loop one-harmonic gait at the clock's frequency (the paper's class: with v ~ B^H Q B and the power
+~ B^H P B, the least-cost stroke at that frequency is the paper's generalised eigenvector of (Q, P), and the
+return's gradient in B is a combination of Q B and P B, zero only at B = 0 and along eigenvectors). The action layer's weight is
 set to zero and frozen, so the body's state does not reach the action; the value function still sees the whole
 observation.
 
