@@ -87,7 +87,7 @@ class Config:
     results: Path = REPO / "experiments" / "results" / "rl_screening"
     figure: Path = REPO / "docs" / "figures" / "rl_screening_curves.png"
     best_figure: Path = REPO / "docs" / "figures" / "rl_screening_best.png"
-    highlight: tuple[str, ...] = ("l-dt12-tau", "o-tau-sd3", "p-stroke-tau", "v-open-20", "w-open-gsde-20",
+    highlight: tuple[str, ...] = ("l-dt12-tau", "o-tau-sd3", "p-stroke-tau", "v-open-20", "v-open-20-3m", "w-open-gsde-20",
                                   "t-hold-open", "leech-o-tau-sd3-3m", "leech-v-open-20")
     convergence: Path = REPO / "experiments" / "results" / "convergence_in_k.json"
     frequency_floor: Path = REPO / "experiments" / "results" / "cost_at_frequency.json"
