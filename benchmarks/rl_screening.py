@@ -139,6 +139,13 @@ def _translated(dt: float) -> tuple[str, ...]:
             f"gae_lambda={lam:.3f}", "--hyper", f"n_steps={n_steps}")
 
 
+# the open-loop clock stroke of session 14 (v-open-20, v-open-20-3m, leech-v-open-20): l-dt12-tau's servo settings, a
+# 20 rad/s clock, ClockStrokePolicy with feedback=False (lever comments below)
+_V_OPEN = (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg", "episode_seconds=6",
+           "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
+           "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+           f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, feedback=False, {_NET})")
+
 LEVERS: dict[str, Lever] = {
     "a": Lever("servo, decisions every 20 ms, gamma 0.96, gae_lambda 0.8, n_steps 64 (the issue's lead, no clock)", _A),
     "b-clock": Lever("a + phase_clock=gait (sin, cos of the optimal gait's clock in the observation)",
@@ -402,21 +409,12 @@ LEVERS: dict[str, Lever] = {
     # at 20 rad/s costs 1.016x the optimum (experiments/results/cost_at_frequency.json)
     "v-open-20": Lever("p-stroke-tau open loop (ClockStrokePolicy feedback=False: the mean is a constant plus a "
                        "linear map of the clock, a one-harmonic gait) with a 20 rad/s clock",
-                       (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
-                        "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
-                        "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
-                        f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, feedback=False, {_NET})")),
+                       _V_OPEN),
     # v-open-20 seed 0's curve was still rising at 1M (-50.4 mm/s at 840k, -59.4 at 1M) when the learning rate reached 0
     "v-open-20-3m": Lever("v-open-20 with a 3M budget (from scratch, --timesteps 3000000)",
-                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
-                           "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
-                           "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
-                           f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, feedback=False, {_NET})")),
+                          _V_OPEN),
     "leech-v-open-20": Lever("v-open-20 on the nonlinear Leech (its K = 1 optimum strokes at 15.9 rad/s)",
-                             (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
-                              "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
-                              "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
-                              f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, feedback=False, {_NET})"),
+                             _V_OPEN,
                              env_id="swimenv/Leech-v0", optimum_cost=LEECH_OPTIMUM_COST),
     # v-open-20's noise is white per decision: a set point's perturbation moves the mean speed by one decision's
     # share of a stroke. gSDE on the clock (ClockStrokePolicy with use_sde) draws the noise as a random stroke,
