@@ -453,6 +453,23 @@ LEVERS: dict[str, Lever] = {
                           "speed_tau=0.25", "--env-kwarg", "phase_clock=20",
                           "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
                           f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.05, feedback=False, {_NET})")),
+    # session 15: every servo lever above has the default servo_margin=2, a set-point range sized on the paper's
+    # (bilinear) gait, on which the K = 1 optimum's set points saturate (README: expert-optimal through --mode
+    # servo measures -95.4 mm/s at 0.562 mW with it, -100.1 at 0.6518 with servo_margin=4). An agent's mean beyond
+    # the range is clipped, so the saturated joints' return is flat in their stroke. The same levers with the range
+    # doubled, and the noise and the initial stroke halved in range units (the same in radians)
+    "y-tau-sd3-m4": Lever("o-tau-sd3 with servo_margin=4 (the range the optimum needs) and log_std_init -3.69 (sd "
+                          "0.025 of the doubled range = o-tau-sd3's 0.05 of the default)",
+                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                           "episode_seconds=6", "--env-kwarg", "speed_tau=0.25", "--env-kwarg", "servo_margin=4",
+                           "--hyper", f"policy_kwargs=dict(log_std_init=-3.69, {_NET})")),
+    "y-open-20-m4": Lever("v-open-20 with servo_margin=4, log_std_init -4.2 and stroke_init 0.075 (v-open-20's "
+                          "noise and initial stroke in radians)",
+                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                           "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
+                           "--env-kwarg", "servo_margin=4",
+                           "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+                           f"policy_kwargs=dict(log_std_init=-4.2, stroke_init=0.075, feedback=False, {_NET})")),
 }
 
 
