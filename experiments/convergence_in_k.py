@@ -493,9 +493,14 @@ def render() -> None:
     if t5:
         lines += ["## Solve time, K = 5 against K = 1", ""]
         for c in t5:
+            # a row reached by continuation in the frequency took its path's solves too (omega_path's records)
+            path = [r for r in res["cells"][c].get("omega_path", {}).get("K5", []) if "seconds" in r]
+            on_path = "(frequency path)" in t5[c].get("start", "") and path
+            sec = sum(r["seconds"] for r in path) if on_path else t5[c]["seconds"]
+            how = (f"its frequency path's {len(path)} solves from K = 4's optimum" if on_path
+                   else f"{t5[c]['iterations']} iterations, from K = 4")
             lines.append(f"- {c}: K = 1 {t1[c]['seconds']:.0f} s ({t1[c]['iterations']} IPOPT iterations), K = 5 "
-                         f"{t5[c]['seconds']:.0f} s ({t5[c]['iterations']} iterations, from K = 4): ratio "
-                         f"{t5[c]['seconds'] / t1[c]['seconds']:.2f}")
+                         f"{sec:.0f} s ({how}): ratio {sec / t1[c]['seconds']:.0f}")
         lines.append("")
     os.makedirs(os.path.dirname(OUT_MD), exist_ok=True)
     with open(OUT_MD, "w") as fh:
