@@ -88,7 +88,7 @@ class Config:
     figure: Path = REPO / "docs" / "figures" / "rl_screening_curves.png"
     best_figure: Path = REPO / "docs" / "figures" / "rl_screening_best.png"
     highlight: tuple[str, ...] = ("l-dt12-tau", "o-tau-sd3", "p-stroke-tau", "v-open-20", "v-open-20-3m", "w-open-gsde-20",
-                                  "t-hold-open", "leech-o-tau-sd3-3m", "leech-v-open-20")
+                                  "v-open-20-s03", "y-open-20-m4", "t-hold-open", "leech-o-tau-sd3-3m", "leech-v-open-20")
     convergence: Path = REPO / "experiments" / "results" / "convergence_in_k.json"
     frequency_floor: Path = REPO / "experiments" / "results" / "cost_at_frequency.json"
 
@@ -458,6 +458,17 @@ LEVERS: dict[str, Lever] = {
     # servo measures -95.4 mm/s at 0.562 mW with it, -100.1 at 0.6518 with servo_margin=4). An agent's mean beyond
     # the range is clipped, so the saturated joints' return is flat in their stroke. The same levers with the range
     # doubled, and the noise and the initial stroke halved in range units (the same in radians)
+    # session 15, experiments/stroke_scale.py: every v-open-20 agent sits where its own stroke's speed peaks (scaled
+    # by 0.9 or 1.1 it swims slower; by 1.2 it ends by self-contact), so its shape was set early, by the random
+    # initial stroke (stroke_init 0.15 starts at about 0.3 of the range, where the speed is no longer quadratic).
+    # In the quadratic regime, v ~ B^H Q B and power ~ B^H P B, the return's gradient grows each direction of B
+    # at its own rate, fastest along the least-cost stroke (a power iteration): a smaller initial stroke has more
+    # of that growth before the amplitude saturates
+    "v-open-20-s03": Lever("v-open-20 with stroke_init 0.03 (the initial stroke a fifth as large)",
+                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
+                            "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
+                            "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+                            f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.03, feedback=False, {_NET})")),
     "y-tau-sd3-m4": Lever("o-tau-sd3 with servo_margin=4 (the range the optimum needs) and log_std_init -3.69 (sd "
                           "0.025 of the doubled range = o-tau-sd3's 0.05 of the default)",
                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
