@@ -19,7 +19,7 @@ with the clock at other frequencies (``phase_clock``: the set-point stroke kept,
 stroke then changes too, through the servo's response), beside the least-cost one-harmonic gait's cost at that
 frequency (``experiments/results/cost_at_frequency.json``).
 
-    python experiments/stroke_scale.py     # ~4 min on one core: the screening's v-open-20 runs (seeds 0-2) and
+    python experiments/stroke_scale.py     # ~1.5 min on one core: the screening's v-open-20 runs (seeds 0-2) and
                                            # v-open-20-3m; writes experiments/results/stroke_scale.{json,md} and
                                            # docs/figures/stroke_scale.png
 

@@ -51,8 +51,17 @@ def test_agents_cells_budgets_and_folders(study, tmp_path):
         (env, cost, a) for env, cost in ((study.JELLY, "bending_rate"), (study.JELLY, "torque_rate"), (study.LEECH, "power"))
         for a in ("gait-cmaes", "servo-20ms", "servo-12ms")}
     assert all(study.seeds_of(cfg, c) == (0,) for c in extra)
-    assert all(study.budget(cfg, c) == (cfg.cmaes_generations if c.agent == "gait-cmaes" else cfg.stage2_timesteps)
-               for c in extra)
+    # ... except ppo-servo (12.5 ms) on the Leech, whose budget is its own field (3M by default)
+    def want(c):
+        if c.agent == "gait-cmaes":
+            return cfg.cmaes_generations
+        return cfg.servo_leech_timesteps if (c.env_id, c.agent) == (study.LEECH, "servo-12ms") else cfg.stage2_timesteps
+    assert all(study.budget(cfg, c) == want(c) for c in extra)
+    assert cfg.servo_leech_timesteps == 3_000_000 != cfg.stage2_timesteps
+    leech12 = study.Cell(study.LEECH, "power", "nonlinear", "servo-12ms")
+    assert study.budget(study.Config(servo_leech_timesteps=2_500_000), leech12) == 2_500_000
+    assert study.budget(study.Config(quick=True).finalize(), leech12) == 60_000  # a quick run caps it too
+    assert study.train_job(cfg, leech12, 0)["timesteps"] == 3_000_000
     leech = next(c for c in extra if c.env_id == study.LEECH and c.agent == "gait-cmaes")
     assert leech.dir(tmp_path, 0) == tmp_path / "gait-cmaes" / "Leech-v0" / "power" / "nonlinear" / "seed0"
     sj = study.train_job(cfg, next(c for c in extra if c.env_id == study.LEECH and c.agent == "servo-20ms"), 0)

@@ -53,6 +53,7 @@ class AgentSpec:
     :param demos: bootstrapped from the expert-optimal's demonstrations (``--init-from-demos``).
     :param kind: ``train`` (an RL training) or ``cmaes`` (a black-box gait search, no gradient).
     :param budget: the Config field holding its budget (env steps; generations for ``cmaes``).
+    :param leech_budget: the Config field holding its budget on the Leech, if not ``stage2_timesteps``.
     :param dynamics: the dynamics it is trained on.
     """
 
@@ -64,6 +65,7 @@ class AgentSpec:
     demos: bool = False
     kind: str = "train"
     budget: str = "timesteps"
+    leech_budget: str = ""
     dynamics: tuple[str, ...] = ("bilinear", "nonlinear")
     env: tuple = ()
     """extra env kwargs as (name, value) pairs"""
@@ -121,7 +123,10 @@ SPECS = {s.name: s for s in (
     # that carries the optimum), the horizons of servo-20ms in seconds (gamma 0.975, gae_lambda 0.877, 16 x 102
     # decisions), a 0.25 s speed average (inside the horizon), 6 s episodes, set-point noise sd 0.05 of the range,
     # the learning rate decaying linearly to 0 over the budget
+    # its Leech budget is 3M: the screening's Leech curves (leech-o-tau-sd3-3m, 3 seeds) went from 1.68x the K = 1
+    # optimum at 1M to 1.34x at 3M
     AgentSpec("servo-12ms", "ppo-servo (12.5 ms)", "servo", budget="servo_timesteps", dynamics=("nonlinear",),
+              leech_budget="servo_leech_timesteps",
               env=(("control_dt", 0.0125), ("speed_tau", 0.25), ("episode_seconds", 6.0)),
               hyper=(("gamma", 0.975), ("gae_lambda", 0.877), ("n_steps", 102), ("learning_rate", "lin_3e-4"),
                      ("policy_kwargs", "dict(log_std_init=-3.0, activation_fn=nn.Tanh, "
@@ -147,6 +152,8 @@ class Config:
     """env steps per training of the servo agents of Jellyfish / power (retrained on the 0.25 ms step)"""
     stage2_timesteps: int = 1_000_000
     """env steps per training of the bending_rate / torque_rate / Leech cells (0: ``timesteps``)"""
+    servo_leech_timesteps: int = 3_000_000
+    """env steps per training of ppo-servo (12.5 ms) on the Leech (its screening's curves still fell to 3M)"""
     eval_freq: int = 50_000
     """learning-curve evaluation every N steps"""
     eval_episodes_curve: int = 4
@@ -256,10 +263,14 @@ def stage2_extra(cfg: Config) -> list[Cell]:
 
 def budget(cfg: Config, cell: Cell) -> int:
     """The budget of ``cell``: its agent's Config field (``timesteps`` for the PPO agents) on
-    Jellyfish / power, else ``stage2_timesteps``; quick runs cap every budget."""
+    Jellyfish / power, its ``leech_budget`` field (if any) on the Leech, else ``stage2_timesteps``;
+    quick runs cap every budget."""
     if cell.env_id == JELLY and cell.cost == "power" or (cell.spec is not None and cell.spec.kind == "cmaes"):
         n = getattr(cfg, cell.spec.budget) if cell.spec is not None else cfg.timesteps
         return min(n, cfg.timesteps) if cfg.quick and cell.spec.kind == "train" else n
+    if cell.env_id == LEECH and cell.spec is not None and cell.spec.leech_budget:
+        n = getattr(cfg, cell.spec.leech_budget)
+        return min(n, cfg.stage2_timesteps or cfg.timesteps) if cfg.quick else n
     return cfg.stage2_timesteps or cfg.timesteps
 
 
