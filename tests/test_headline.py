@@ -113,3 +113,16 @@ def test_best_k_gait_leaves_out_imported_rows(tmp_path):
     rows[2].pop("imported")
     p.write_text(json.dumps({"cells": {"Jellyfish/power": {"rows": rows}}}))
     assert grid.best_k_gait("swimenv/Jellyfish-v0", "power", "nonlinear", path=p)["harmonics"] == 3
+
+
+def test_best_k_gait_tracks_at_most_three_harmonics(tmp_path):
+    """A certified row above grid.TRACK_K_MAX harmonics is a best-known cost, not the tracked yardstick: the
+    expert's margin solve from the bending-rate K = 5 optimum did not return in 55 min."""
+    ph = [[[0.1, 0.2]] * 17]
+    rows = [{"K": k, "cost": c, "omega": 16.5, "kkt_residual": 1e-8, "admissible_400": True, "joint_phasors": ph * k}
+            for k, c in ((1, 515.5), (2, 416.7), (3, 384.0), (4, 374.4), (5, 368.1))]
+    p = tmp_path / "conv.json"
+    p.write_text(json.dumps({"cells": {"Jellyfish/bending_rate": {"rows": rows}}}))
+    b = grid.best_k_gait("swimenv/Jellyfish-v0", "bending_rate", "nonlinear", path=p)
+    assert grid.TRACK_K_MAX == 3 and b["harmonics"] == 3 and b["mean_cost"] == 384.0
+    assert b["initial"][0][1].shape == (3, 17)

@@ -40,6 +40,10 @@ OPTIMAL_EXPERTS = ("expert-optimal", "expert-optimal-K")
 """the rows that track a least-cost gait of the env's rules: on the bilinear body under the paper's amplitude
 bound (issue 17 item 4; eq. (3)'s cost has no minimiser at the target without it)"""
 KKT_MAX = 1e-6  # a best-K optimum is used only when the solver certified it (issue 17)
+TRACK_K_MAX = 3
+"""the most harmonics of a tracked best-K gait (:func:`best_k_gait`): the expert's margin re-solve from the
+bending-rate K = 5 optimum ran 30 + 25 min without returning (session 15), too long for a study job, or for the
+quick run, which solves every expert afresh"""
 
 
 @dataclass(frozen=True)
@@ -343,7 +347,8 @@ def best_k_gait(env_id: str, cost: str, dynamics: str, path: Path = CONVERGENCE)
     cell's best-known costs but not its tracked yardstick: the expert re-solves the gait under its 5 % rule
     margin from the row, and from the imported K = 3 power record (``experiments/results/
     power_k3_homotopy.json``) that solve was still in its first IPOPT run after 38 min of CPU (session 12), too long
-    for a study job. The tracked yardstick stays the least-cost row the study solved itself."""
+    for a study job. The tracked yardstick stays the least-cost row the study solved itself, with at most
+    :data:`TRACK_K_MAX` harmonics (the margin solve from K = 5 did not return either)."""
     raw = _load(Path(path)) or {}
     env = env_id.split("/")[-1].split("-v")[0]
     for name, cell in (raw.get("cells") or {}).items():
@@ -351,7 +356,8 @@ def best_k_gait(env_id: str, cost: str, dynamics: str, path: Path = CONVERGENCE)
         if parts[0] != env or parts[1] != cost or (parts[2] if len(parts) > 2 else "nonlinear") != dynamics:
             continue
         rows = [r for r in cell.get("rows", []) if r.get("kkt_residual") is not None and r["kkt_residual"] <= KKT_MAX
-                and r.get("admissible_400") and r.get("joint_phasors") and not r.get("imported")]
+                and r.get("admissible_400") and r.get("joint_phasors") and not r.get("imported")
+                and int(r.get("K", 0)) <= TRACK_K_MAX]
         if not rows:
             return None
         r = min(rows, key=lambda r: r["cost"])
