@@ -141,10 +141,16 @@ def _translated(dt: float) -> tuple[str, ...]:
 
 # the open-loop clock stroke of session 14 (v-open-20, v-open-20-3m, leech-v-open-20): l-dt12-tau's servo settings, a
 # 20 rad/s clock, ClockStrokePolicy with feedback=False (lever comments below)
-_V_OPEN = (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg", "episode_seconds=6",
-           "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
-           "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
-           f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.15, feedback=False, {_NET})")
+def _open_loop(stroke_init: float = 0.15, log_std: float = -3.5, extra: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """The open-loop clock stroke's arguments (v-open-20 and its variants), with its initial stroke, its noise's
+    log-std and further env arguments ``extra``."""
+    return (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg", "episode_seconds=6",
+            "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25", *extra,
+            "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
+            f"policy_kwargs=dict(log_std_init={log_std:g}, stroke_init={stroke_init:g}, feedback=False, {_NET})")
+
+
+_V_OPEN = _open_loop()
 
 LEVERS: dict[str, Lever] = {
     "a": Lever("servo, decisions every 20 ms, gamma 0.96, gae_lambda 0.8, n_steps 64 (the issue's lead, no clock)", _A),
@@ -465,10 +471,7 @@ LEVERS: dict[str, Lever] = {
     # at its own rate, fastest along the least-cost stroke (a power iteration): a smaller initial stroke has more
     # of that growth before the amplitude saturates
     "v-open-20-s03": Lever("v-open-20 with stroke_init 0.03 (the initial stroke a fifth as large)",
-                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
-                            "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
-                            "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
-                            f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.03, feedback=False, {_NET})")),
+                           _open_loop(stroke_init=0.03)),
     "y-tau-sd3-m4": Lever("o-tau-sd3 with servo_margin=4 (the range the optimum needs) and log_std_init -3.69 (sd "
                           "0.025 of the doubled range = o-tau-sd3's 0.05 of the default)",
                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
@@ -476,11 +479,7 @@ LEVERS: dict[str, Lever] = {
                            "--hyper", f"policy_kwargs=dict(log_std_init=-3.69, {_NET})")),
     "y-open-20-m4": Lever("v-open-20 with servo_margin=4, log_std_init -4.2 and stroke_init 0.075 (v-open-20's "
                           "noise and initial stroke in radians)",
-                          (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
-                           "episode_seconds=6", "--env-kwarg", "phase_clock=20", "--env-kwarg", "speed_tau=0.25",
-                           "--env-kwarg", "servo_margin=4",
-                           "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
-                           f"policy_kwargs=dict(log_std_init=-4.2, stroke_init=0.075, feedback=False, {_NET})")),
+                          _open_loop(stroke_init=0.075, log_std=-4.2, extra=("--env-kwarg", "servo_margin=4"))),
 }
 
 
