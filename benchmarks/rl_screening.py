@@ -139,8 +139,8 @@ def _translated(dt: float) -> tuple[str, ...]:
             f"gae_lambda={lam:.3f}", "--hyper", f"n_steps={n_steps}")
 
 
-# the open-loop clock stroke of session 14 (v-open-20, v-open-20-3m, leech-v-open-20): l-dt12-tau's servo settings, a
-# 20 rad/s clock, ClockStrokePolicy with feedback=False (lever comments below)
+# the open-loop clock stroke of session 14 (v-open-20, v-open-20-3m, leech-v-open-20; session 15: v-open-20-s03,
+# y-open-20-m4): l-dt12-tau's servo settings, a 20 rad/s clock, ClockStrokePolicy with feedback=False (lever comments below)
 def _open_loop(stroke_init: float = 0.15, log_std: float = -3.5, extra: tuple[str, ...] = ()) -> tuple[str, ...]:
     """The open-loop clock stroke's arguments (v-open-20 and its variants), with its initial stroke, its noise's
     log-std and further env arguments ``extra``."""
@@ -459,19 +459,19 @@ LEVERS: dict[str, Lever] = {
                           "speed_tau=0.25", "--env-kwarg", "phase_clock=20",
                           "--hyper", "policy=swimenv.rl.clock_policy:ClockStrokePolicy", "--hyper",
                           f"policy_kwargs=dict(log_std_init=-3.5, stroke_init=0.05, feedback=False, {_NET})")),
-    # session 15: every servo lever above has the default servo_margin=2, a set-point range sized on the paper's
-    # (bilinear) gait, on which the K = 1 optimum's set points saturate (README: expert-optimal through --mode
-    # servo measures -95.4 mm/s at 0.562 mW with it, -100.1 at 0.6518 with servo_margin=4). An agent's mean beyond
-    # the range is clipped, so the saturated joints' return is flat in their stroke. The same levers with the range
-    # doubled, and the noise and the initial stroke halved in range units (the same in radians)
     # session 15, experiments/stroke_scale.py: every v-open-20 agent sits where its own stroke's speed peaks (scaled
     # by 0.9 or 1.1 it swims slower; by 1.2 it ends by self-contact), so its shape was set early, by the random
-    # initial stroke (stroke_init 0.15 starts at about 0.3 of the range, where the speed is no longer quadratic).
+    # initial stroke (stroke_init 0.15: a set-point stroke of about 0.3 of the range a joint, random in shape).
     # In the quadratic regime, v ~ B^H Q B and power ~ B^H P B, the return's gradient grows each direction of B
     # at its own rate, fastest along the least-cost stroke (a power iteration): a smaller initial stroke has more
     # of that growth before the amplitude saturates
     "v-open-20-s03": Lever("v-open-20 with stroke_init 0.03 (the initial stroke a fifth as large)",
                            _open_loop(stroke_init=0.03)),
+    # session 15: every servo lever above has the default servo_margin=2, a set-point range sized on the paper's
+    # (bilinear) gait, on which the K = 1 optimum's set points saturate (README: expert-optimal through --mode
+    # servo measures -95.4 mm/s at 0.562 mW with it, -100.1 at 0.6518 with servo_margin=4). An agent's mean beyond
+    # the range is clipped, so the saturated joints' return is flat in their stroke. The same levers with the range
+    # doubled, and the noise and the initial stroke halved in range units (the same in radians)
     "y-tau-sd3-m4": Lever("o-tau-sd3 with servo_margin=4 (the range the optimum needs) and log_std_init -3.69 (sd "
                           "0.025 of the doubled range = o-tau-sd3's 0.05 of the default)",
                           (*_translated(0.0125), "--hyper", "learning_rate=lin_3e-4", "--env-kwarg",
